@@ -434,10 +434,113 @@ class RgbdLoadConfig:
 
 
 @dataclass
+class FeatureConfig:
+    """Photometric keypoints and their matching (``indoormap.cloud.features``)."""
+
+    kind: str = "sift"  # sift | orb | auto (sift, falling back to orb on too few keypoints)
+    max_keypoints: int = 1000  # the strongest keypoints kept per frame
+    detect_scale: float = 1.0  # detect on the image resized by this (OpenCV's SIFT doubles its
+    #                            input first: 0.5 starts SIFT's pyramid at the sensor's pixels, 3x faster)
+    sift_contrast: float = 0.02  # SIFT contrast threshold (OpenCV's default 0.04 finds few on dim walls)
+    orb_fast_threshold: int = 12  # ORB: FAST corner threshold
+    ratio: float = 0.8  # Lowe's ratio test: best / second-best descriptor distance below this
+    mutual: bool = True  # keep a match only when it is the best in both directions
+
+
+@dataclass
+class CorrespondConfig:
+    """2-D keypoints to 3-D points (``indoormap.cloud.correspond``)."""
+
+    min_depth_m: float = 0.5  # Kinect v1 operating range (Khoshelham & Elberink 2012)
+    max_depth_m: float = 5.0
+    edge_sigmas: float = 3.0  # a keypoint whose 3x3 depth neighbourhood spans more than this many
+    #                           sigma_Z (plus edge_floor_m) sits on a depth edge and is dropped
+    edge_floor_m: float = 0.02
+    epipolar_max_px: float = 1.5  # unregistered depth: a hit must reproject within this of the keypoint
+
+
+@dataclass
+class EstimateConfig:
+    """RANSAC on 3-D pairs and the weighted least squares (``indoormap.cloud.estimate``)."""
+
+    weights: str = "depth"  # depth (w = 1 / (sigma_Z1^2 + sigma_Z2^2)) | none
+    ransac_iterations: int = 500  # upper bound; stops early once the inlier ratio is certain
+    ransac_confidence: float = 0.999
+    inlier_sigmas: float = 3.0  # a pair is an inlier within this many sigma of its depth noise ...
+    inlier_floor_m: float = 0.01  # ... plus this floor (keypoint localisation, calibration)
+    lsq_iterations: int = 10  # Gauss-Newton iterations of the weighted least squares
+    min_inliers: int = 12  # fewer photometric inliers than this: switch to geometry
+
+
+@dataclass
+class GeometricConfig:
+    """Registration from depth alone, when texture fails (``indoormap.cloud.geometric``)."""
+
+    enabled: bool = True  # switch to geometry when photometric inliers are too few
+    voxel_m: float = 0.05  # voxel size of the clouds for FPFH and ICP
+    fpfh_radius_voxels: float = 5.0  # FPFH feature radius, in voxels
+    normal_radius_voxels: float = 2.0  # normal estimation radius, in voxels
+    ransac_max_iterations: int = 100000
+    ransac_confidence: float = 0.999
+
+
+@dataclass
+class IcpConfig:
+    """Point-to-plane ICP refinement of each pair (``indoormap.cloud.geometric``)."""
+
+    enabled: bool = True
+    stride: int = 2  # the depth cloud of a frame takes every stride-th pixel in each direction
+    voxels_m: tuple[float, ...] = (0.04, 0.02)  # coarse-to-fine voxel sizes
+    max_distance_voxels: float = 2.0  # correspondence distance, in voxels of the level
+    iterations: tuple[int, ...] = (15, 10)  # per level
+    max_depth_m: float = 4.0  # points beyond are left out of ICP (their noise is large)
+    min_fitness: float = 0.3  # ICP inlier share below this is a poor pair
+    max_rmse_m: float = 0.03  # ICP inlier RMSE above this is a poor pair
+    gate_chi2: float = 22.46  # ICP replaces a feature estimate only within this chi^2 (6 dof, 99.9 %)
+    override_fitness_gain: float = 0.05  # ... or when its fitness is higher by this much
+    override_rmse_ratio: float = 0.6  # ... or its RMSE below this share of the features' RMSE
+
+
+@dataclass
+class PoseGraphConfig:
+    """Keyframes, loop closure and the pose graph (``indoormap.cloud.posegraph``)."""
+
+    keyframe_distance_m: float = 0.25  # a new keyframe after this much travel ...
+    keyframe_angle_deg: float = 15.0  # ... or this much turn
+    loop_closure: bool = True
+    loop_radius_m: float = 1.0  # keyframes closer than this (and facing alike) are loop candidates
+    loop_angle_deg: float = 40.0
+    loop_min_separation: int = 30  # frames between two keyframes for a loop candidate
+    loop_max_candidates: int = 3  # tried per new keyframe, nearest first
+    optimize: bool = True  # run Open3D's global optimisation when loops were found
+    edge_prune_threshold: float = 0.25
+    preference_loop_closure: float = 1.0
+
+
+@dataclass
+class FuseConfig:
+    """The fused room cloud (``indoormap.cloud.fuse``)."""
+
+    voxel_m: float = 0.02  # voxel size of cloud.ply
+    max_depth_m: float = 4.0  # points beyond are left out
+    stride: int = 2  # every stride-th pixel in each direction of each frame
+    frame_step: int = 1  # every frame_step-th registered frame
+    tsdf: bool = False  # also integrate a TSDF mesh (mesh.ply)
+    tsdf_voxel_m: float = 0.02
+
+
+@dataclass
 class CloudConfig:
-    """RGB-D registration (``indoormap.cloud``). Steps add their sections here."""
+    """RGB-D registration (``indoormap.cloud``)."""
 
     load: RgbdLoadConfig = field(default_factory=RgbdLoadConfig)
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    correspond: CorrespondConfig = field(default_factory=CorrespondConfig)
+    estimate: EstimateConfig = field(default_factory=EstimateConfig)
+    geometric: GeometricConfig = field(default_factory=GeometricConfig)
+    icp: IcpConfig = field(default_factory=IcpConfig)
+    posegraph: PoseGraphConfig = field(default_factory=PoseGraphConfig)
+    fuse: FuseConfig = field(default_factory=FuseConfig)
 
 
 @dataclass

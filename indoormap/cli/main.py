@@ -20,6 +20,8 @@ app = typer.Typer(
         "Indoor maps from a foot-mounted IMU, photographed evacuation plans and RGB-D frames.\n\n"
         "Examples:\n\n"
         "  indoormap imu samples/walk/imu.csv -o out/walk\n\n"
+        "  indoormap plan plan.jpg --footprint fp.geojson --crs EPSG:25832 -o out/plan\n\n"
+        "  indoormap cloud rgbd_room --camera tum-fr1 --loop -o out/room\n\n"
         "  indoormap simulate walk -o sim/walk1 --seed 1\n\n"
         "  indoormap config dump > my.toml; indoormap --config my.toml imu LOG -o OUT"
     ),
@@ -90,8 +92,10 @@ def load_cfg():
 # subcommands register themselves on import
 from . import imu as _imu  # noqa: E402,F401
 from . import plan as _plan  # noqa: E402,F401
+from . import cloud as _cloud  # noqa: E402,F401
 from . import simulate as _simulate  # noqa: E402,F401
 from . import simulate_plan as _simulate_plan  # noqa: E402,F401
+from . import simulate_rgbd as _simulate_rgbd  # noqa: E402,F401
 
 
 def main(argv: list[str] | None = None) -> int:

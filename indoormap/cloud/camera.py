@@ -18,6 +18,11 @@ Presets (:data:`PRESETS`, :func:`camera_preset`):
   The 4-digit values of that page are used as published (ORB-SLAM's ``TUM1.yaml``/``TUM2.yaml``
   carry the same numbers to 6 decimals, e.g. fx = 517.306408).
 
+Rigs (:class:`Rig`, :func:`rig`, :func:`read_rig`): the colour camera, and for depth images not
+registered to it the depth (IR) camera with the relative orientation ``X_color = R X_depth + t``
+(Khoshelham, dos Santos & Vosselman, slides 6-9: estimated by stereo calibration or space
+resection), read from a ``"depth"`` object in the camera file.
+
 Depth noise (:class:`KinectNoise`): the theoretical random error of Kinect v1 depth,
 Khoshelham & Elberink (2012), "Accuracy and resolution of Kinect depth data for indoor mapping
 applications", Sensors 12(2):1437-1454, eq. sigma_Z = (m / (f b)) Z^2 sigma_d', and the weights of
@@ -189,16 +194,24 @@ def read_camera(path) -> Camera:
     ``intrinsic_matrix``: 9 numbers in column-major order) or the simple form
     ``{"fx", "fy", "cx", "cy", "width", "height", "distortion": [k1, k2, p1, p2, k3]}``
     (``distortion`` optional, 4 or 5 numbers). A missing key or a non-positive value is a
-    one-line InputError naming the file and the key."""
+    one-line InputError naming the file and the key. A ``"depth"`` object (the depth camera of an
+    unregistered rig, see :func:`read_rig`) is ignored here: this is the colour camera."""
     path = Path(path)
-    data = _load_json(path)
-    size = {key: _positive(data, key, path, integer=True) for key in ("width", "height")}
+    return _camera_from(_load_json(path), path, path.name)
+
+
+def _camera_from(data: dict, path: Path, name: str, prefix: str = "") -> Camera:
+    """The camera described by the keys of ``data``; ``prefix`` (e.g. ``"depth."``) names the
+    object in error messages."""
+    size = {key: _positive(data, key, path, integer=True, label=prefix + key)
+            for key in ("width", "height")}
     if "intrinsic_matrix" in data:
-        values = _open3d_intrinsics(data["intrinsic_matrix"], path)
+        values = _open3d_intrinsics(data["intrinsic_matrix"], path, prefix + "intrinsic_matrix")
     else:
-        values = {key: _positive(data, key, path) for key in ("fx", "fy", "cx", "cy")}
-    distortion = _distortion(data.get("distortion", ()), path)
-    return Camera(distortion=distortion, name=path.name, **size, **values)
+        values = {key: _positive(data, key, path, label=prefix + key)
+                  for key in ("fx", "fy", "cx", "cy")}
+    distortion = _distortion(data.get("distortion", ()), path, prefix + "distortion")
+    return Camera(distortion=distortion, name=name, **size, **values)
 
 
 def _load_json(path: Path) -> dict:
@@ -222,20 +235,21 @@ def _number(value, key: str, path: Path) -> float:
     return float(value)
 
 
-def _positive(data: dict, key: str, path: Path, integer: bool = False):
+def _positive(data: dict, key: str, path: Path, integer: bool = False,
+              label: str | None = None):
+    label = key if label is None else label
     if key not in data:
-        raise InputError(f"missing key {key!r}", path=path, where=f"key {key!r}")
-    value = _number(data[key], key, path)
+        raise InputError(f"missing key {label!r}", path=path, where=f"key {label!r}")
+    value = _number(data[key], label, path)
     if value <= 0 or (integer and value != int(value)):
         kind = "a positive integer" if integer else "positive"
-        raise InputError(f"{key!r} must be {kind}, got {data[key]!r}", path=path,
-                         where=f"key {key!r}")
+        raise InputError(f"{label!r} must be {kind}, got {data[key]!r}", path=path,
+                         where=f"key {label!r}")
     return int(value) if integer else value
 
 
-def _open3d_intrinsics(matrix, path: Path) -> dict:
+def _open3d_intrinsics(matrix, path: Path, key: str = "intrinsic_matrix") -> dict:
     """fx, fy, cx, cy from Open3D's column-major 9-list; a row-major matrix is refused."""
-    key = "intrinsic_matrix"
     if not isinstance(matrix, list) or len(matrix) != 9:
         raise InputError(f"{key!r} must be a list of 9 numbers", path=path, where=f"key {key!r}")
     K = np.array([_number(v, key, path) for v in matrix]).reshape(3, 3).T  # column-major
@@ -251,12 +265,145 @@ def _open3d_intrinsics(matrix, path: Path) -> dict:
     return {name: float(v) for name, v in values.items()}
 
 
-def _distortion(values, path: Path) -> tuple[float, ...]:
-    key = "distortion"
+def _distortion(values, path: Path, key: str = "distortion") -> tuple[float, ...]:
     if not isinstance(values, (list, tuple)) or len(values) not in (0, 4, 5):
         raise InputError(f"{key!r} must be a list of 4 or 5 numbers (k1, k2, p1, p2[, k3])",
                          path=path, where=f"key {key!r}")
     return tuple(_number(v, key, path) for v in values)
+
+
+# --- RGB + depth rigs ------------------------------------------------------------------------
+
+_IDENTITY9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+#: Largest accepted deviation of a rig rotation from orthonormality (max |R^T R - I|, |det R - 1|):
+#: calibration files print rotations to 4-6 decimals. An accepted rotation is replaced by the
+#: nearest proper rotation (SVD), so that poses composed with it stay rigid.
+ROTATION_TOL = 1e-3
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A colour camera and, for unregistered depth, the depth (IR) camera with the relative
+    orientation between them: ``X_color = R X_depth + t`` (metres).
+
+    ``depth=None`` is a registered rig: the depth image lies on the colour image's pixel grid
+    (TUM, Redwood, Kinect SDK "registered" output); ``R`` and ``t`` are then meaningless and kept
+    at the identity. ``R`` is given as a 3x3 nested sequence or 9 numbers in row-major order,
+    stored as a 9-tuple of floats; :attr:`rotation`, :attr:`translation` and :attr:`T` are the
+    numpy forms. The rotation must be orthonormal with det +1 (within :data:`ROTATION_TOL`)."""
+
+    color: Camera
+    depth: Camera | None = None
+    R: tuple = _IDENTITY9
+    t: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        R = np.asarray(self.R, dtype=float)
+        t = np.asarray(self.t, dtype=float)
+        if R.size != 9 or t.size != 3:
+            raise InputError(f"rig: R must be 3x3 (or 9 numbers) and t 3 numbers, got "
+                             f"{R.size} and {t.size}")
+        if not (np.isfinite(R).all() and np.isfinite(t).all()):
+            raise InputError("rig: R and t must be finite")
+        problem = _rotation_problem(R.reshape(3, 3))
+        if problem:
+            raise InputError(f"rig: R is not a rotation ({problem})")
+        U, _, Vt = np.linalg.svd(R.reshape(3, 3))
+        R = U @ Vt
+        object.__setattr__(self, "R", tuple(float(x) for x in R.ravel()))
+        object.__setattr__(self, "t", tuple(float(x) for x in t.ravel()))
+
+    @property
+    def registered(self) -> bool:
+        """True when the depth image is registered to the colour image (no depth camera)."""
+        return self.depth is None
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """R (3, 3): depth-camera frame to colour-camera frame."""
+        return np.array(self.R).reshape(3, 3)
+
+    @property
+    def translation(self) -> np.ndarray:
+        """t (3,), metres: the depth camera's centre in the colour frame."""
+        return np.array(self.t)
+
+    @property
+    def T(self) -> np.ndarray:
+        """The 4x4 transform from the depth-camera frame to the colour-camera frame."""
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.rotation, self.translation
+        return T
+
+    @property
+    def depth_camera(self) -> Camera:
+        """The camera of the depth image: the depth camera, or the colour camera if registered."""
+        return self.color if self.depth is None else self.depth
+
+
+def _rotation_problem(R: np.ndarray) -> str:
+    """Why ``R`` (3x3) is not a proper rotation, or "" when it is one within ROTATION_TOL."""
+    ortho = float(np.abs(R.T @ R - np.eye(3)).max())
+    det = float(np.linalg.det(R))
+    if ortho > ROTATION_TOL:
+        return f"max |R^T R - I| = {ortho:.3g} > {ROTATION_TOL:g}"
+    if abs(det - 1.0) > ROTATION_TOL:
+        return f"det R = {det:.6g}, expected +1"
+    return ""
+
+
+def rig(spec) -> Rig:
+    """A :class:`Rig` from a Rig (returned as is), a Camera or preset name (registered rig of
+    that camera), or a camera JSON file (see :func:`read_rig`)."""
+    if isinstance(spec, Rig):
+        return spec
+    if isinstance(spec, Camera) or str(spec) in PRESETS:
+        return Rig(camera(spec))
+    if Path(spec).is_file():
+        return read_rig(spec)
+    raise InputError(f"camera {str(spec)!r} is neither a preset ({', '.join(PRESETS)}) "
+                     f"nor an existing file")
+
+
+def read_rig(path) -> Rig:
+    """Read a camera JSON file as a rig. The colour camera is read as by :func:`read_camera`;
+    without a ``"depth"`` key the rig is registered. A ``"depth"`` object
+    ``{"width", "height", "fx", "fy", "cx", "cy", "rotation": [9 numbers, row-major],
+    "translation": [3 numbers, metres], "distortion": [...] (optional)}`` (or Open3D's
+    ``intrinsic_matrix`` instead of fx..cy) describes the depth camera and the relative
+    orientation ``X_color = R X_depth + t``. Missing keys, non-finite numbers and a rotation that
+    is not orthonormal with det +1 (within :data:`ROTATION_TOL`) are one-line InputErrors naming
+    the file and the key."""
+    path = Path(path)
+    data = _load_json(path)
+    color = _camera_from(data, path, path.name)
+    if "depth" not in data:
+        return Rig(color)
+    part = data["depth"]
+    if not isinstance(part, dict):
+        raise InputError("'depth' must be a JSON object", path=path, where="key 'depth'")
+    depth = _camera_from(part, path, f"{path.name}:depth", prefix="depth.")
+    R = _numbers(part, "rotation", 9, path)
+    t = _numbers(part, "translation", 3, path)
+    problem = _rotation_problem(np.array(R).reshape(3, 3))
+    if problem:
+        raise InputError(f"'depth.rotation' is not a rotation matrix in row-major order "
+                         f"({problem})", path=path, where="key 'depth.rotation'")
+    return Rig(color, depth, R, t)
+
+
+def _numbers(part: dict, key: str, n: int, path: Path) -> tuple[float, ...]:
+    label = f"depth.{key}"
+    if key not in part:
+        raise InputError(f"missing key {label!r}", path=path, where=f"key {label!r}")
+    values = part[key]
+    if isinstance(values, list) and len(values) == 3 and n == 9 and all(
+            isinstance(row, list) for row in values):
+        values = [x for row in values for x in row]  # a nested 3x3 matrix
+    if not isinstance(values, list) or len(values) != n:
+        raise InputError(f"{label!r} must be a list of {n} numbers", path=path,
+                         where=f"key {label!r}")
+    return tuple(_number(v, label, path) for v in values)
 
 
 # --- Kinect v1 depth noise -------------------------------------------------------------------

@@ -14,10 +14,13 @@ from indoormap.cloud.camera import (
     PRESETS,
     Camera,
     KinectNoise,
+    Rig,
     camera,
     camera_preset,
     pair_weights,
     read_camera,
+    read_rig,
+    rig,
     sigma_z,
 )
 from indoormap.errors import FormatError, InputError
@@ -194,3 +197,76 @@ def test_pair_weights_symmetry_value_and_missing_depth():
     assert KINECT_V1_NOISE.pair_weights(1.0, 1.0) > KINECT_V1_NOISE.pair_weights(1.0, 3.0)
     w = pair_weights([1.0, 0.0, 2.0], [1.0, 1.0, np.nan])
     assert w[0] > 0 and w[1] == 0 and w[2] == 0
+
+
+# --- rigs ------------------------------------------------------------------------------------
+
+def _rig_file(tmp_path, **depth_changes):
+    a = np.radians(2.0)
+    R = [[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]]
+    depth = {"width": 640, "height": 480, "fx": 580.0, "fy": 581.0, "cx": 314.5, "cy": 242.0,
+             "rotation": np.ravel(R).tolist(), "translation": [-0.025, 0.001, 0.0],
+             "distortion": [-0.1, 0.02, 0.0, 0.0]}
+    depth.update(depth_changes)
+    depth = {k: v for k, v in depth.items() if v is not None}
+    data = {"fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480,
+            "depth": depth}
+    return _write(tmp_path, data, "rig.json"), np.array(R)
+
+
+def test_rig_file_with_a_depth_camera(tmp_path):
+    path, R = _rig_file(tmp_path)
+    r = rig(path)
+    assert not r.registered and r == read_rig(path)
+    assert np.allclose(r.rotation, R) and r.rotation.shape == (3, 3)
+    assert np.array_equal(r.translation, [-0.025, 0.001, 0.0])
+    assert (r.depth.fx, r.depth.fy, r.depth.cx, r.depth.cy) == (580.0, 581.0, 314.5, 242.0)
+    assert r.depth.distortion == (-0.1, 0.02, 0.0, 0.0, 0.0) and r.depth_camera is r.depth
+    T = r.T
+    X = np.array([0.3, -0.2, 2.0])
+    assert np.allclose(T[:3, :3] @ X + T[:3, 3], R @ X + [-0.025, 0.001, 0.0])
+    # the colour part is still a plain camera file
+    assert read_camera(path) == r.color and r.color.K[0, 0] == 525.0
+
+
+def test_registered_rigs_from_presets_cameras_and_plain_files(tmp_path):
+    r = rig("tum-fr1")
+    assert r.registered and r.color is PRESETS["tum-fr1"] and r.depth_camera is r.color
+    assert np.array_equal(r.rotation, np.eye(3)) and np.array_equal(r.translation, np.zeros(3))
+    plain = _write(tmp_path, {"fx": 500, "fy": 501, "cx": 320, "cy": 240, "width": 640,
+                              "height": 480})
+    assert rig(plain).registered and rig(plain).color == read_camera(plain)
+    cam = camera_preset("kinect-v1")
+    assert rig(cam) == Rig(cam) and rig(Rig(cam)) == Rig(cam)
+    nested = Rig(cam, cam, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], [0.1, 0, 0])
+    assert nested.R == (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+    with pytest.raises(InputError, match="neither a preset"):
+        rig(tmp_path / "absent.json")
+
+
+@pytest.mark.parametrize("changes, key, message", [
+    ({"rotation": [1, 0, 0, 0, 1, 0, 0, 0, 1.01]}, "depth.rotation", "not a rotation"),
+    ({"rotation": [1, 0, 0, 0, 1, 0, 0, 0, -1]}, "depth.rotation", "det"),  # a reflection
+    ({"rotation": [1, 0, 0, 0, 1, 0, 0, 0]}, "depth.rotation", "9 numbers"),
+    ({"rotation": [1, 0, 0, 0, 1, 0, 0, 0, "x"]}, "depth.rotation", "finite"),
+    ({"rotation": None}, "depth.rotation", "missing"),
+    ({"translation": None}, "depth.translation", "missing"),
+    ({"translation": [0.0, float("nan"), 0.0]}, "depth.translation", "finite"),
+    ({"fx": None}, "depth.fx", "missing"),
+    ({"height": -480}, "depth.height", "positive"),
+    ({"distortion": [0.1]}, "depth.distortion", "4 or 5"),
+])
+def test_bad_rig_file_names_the_file_and_the_key(tmp_path, changes, key, message):
+    path, _ = _rig_file(tmp_path, **changes)
+    with pytest.raises(InputError, match=message) as err:
+        rig(path)
+    text = str(err.value)
+    assert "\n" not in text and str(path) in text and f"'{key}'" in text
+
+
+def test_rig_constructor_checks_the_rotation():
+    cam = camera_preset("kinect-v1")
+    with pytest.raises(InputError, match="not a rotation"):
+        Rig(cam, cam, np.diag([1.0, 1.0, 1.001]).tolist())
+    with pytest.raises(InputError, match="3x3"):
+        Rig(cam, cam, (1.0, 0.0, 0.0), (0.0, 0.0, 0.0))
