@@ -439,9 +439,10 @@ class FeatureConfig:
 
     kind: str = "sift"  # sift | orb | auto (sift, falling back to orb on too few keypoints)
     max_keypoints: int = 1000  # the strongest keypoints kept per frame
-    detect_scale: float = 1.0  # detect on the image resized by this (OpenCV's SIFT doubles its
+    detect_scale: float = 0.75  # detect on the image resized by this (OpenCV's SIFT doubles its
     #                            input first: 0.5 starts SIFT's pyramid at the sensor's pixels, 3x faster)
-    sift_contrast: float = 0.02  # SIFT contrast threshold (OpenCV's default 0.04 finds few on dim walls)
+    sift_contrast: float = 0.01  # SIFT contrast threshold (OpenCV's 0.04 finds few on plain walls;
+    #                              max_keypoints keeps the strongest where there is texture)
     orb_fast_threshold: int = 12  # ORB: FAST corner threshold
     ratio: float = 0.8  # Lowe's ratio test: best / second-best descriptor distance below this
     mutual: bool = True  # keep a match only when it is the best in both directions
@@ -463,7 +464,8 @@ class CorrespondConfig:
 class EstimateConfig:
     """RANSAC on 3-D pairs and the weighted least squares (``indoormap.cloud.estimate``)."""
 
-    weights: str = "depth"  # depth (w = 1 / (sigma_Z1^2 + sigma_Z2^2)) | none
+    weights: str = "ray"  # ray (sigma_Z along each point's ray, + 0.5 px lateral: a 3x3 information
+    #                       per pair) | depth (the paper's scalar w = 1 / (sigma_Z1^2 + sigma_Z2^2)) | none
     ransac_iterations: int = 500  # upper bound; stops early once the inlier ratio is certain
     ransac_confidence: float = 0.999
     inlier_sigmas: float = 3.0  # a pair is an inlier within this many sigma of its depth noise ...
@@ -480,8 +482,16 @@ class GeometricConfig:
     voxel_m: float = 0.05  # voxel size of the clouds for FPFH and ICP
     fpfh_radius_voxels: float = 5.0  # FPFH feature radius, in voxels
     normal_radius_voxels: float = 2.0  # normal estimation radius, in voxels
-    ransac_max_iterations: int = 100000
+    ransac_max_iterations: int = 5000
     ransac_confidence: float = 0.999
+    icp_voxels_m: tuple[float, ...] = (0.05, 0.025)  # ICP from a guess, coarse to fine
+    icp_iterations: tuple[int, ...] = (15, 8)
+    information_scale: float = 0.01  # the geometric branch's ICP information times this: in rooms
+    #                                  of few planes ICP's own information is overconfident
+    prior_accel_mps2: float = 3.0  # constant-velocity prior of the geometric branch: the motion of
+    prior_angular_accel_rps2: float = 10.0  # consecutive frames may change by a dt^2 (m, rad)
+    max_speed_mps: float = 2.0  # consecutive frames (TUM stamps): a result implying a faster ...
+    max_turn_dps: float = 180.0  # ... or quicker motion than a hand-held camera's is refused
 
 
 @dataclass
@@ -489,15 +499,21 @@ class IcpConfig:
     """Point-to-plane ICP refinement of each pair (``indoormap.cloud.geometric``)."""
 
     enabled: bool = True
-    stride: int = 2  # the depth cloud of a frame takes every stride-th pixel in each direction
-    voxels_m: tuple[float, ...] = (0.04, 0.02)  # coarse-to-fine voxel sizes
+    stride: int = 3  # the depth cloud of a frame takes every stride-th pixel in each direction
+    voxels_m: tuple[float, ...] = (0.04,)  # voxel sizes (coarse to fine) refining a feature estimate
     max_distance_voxels: float = 2.0  # correspondence distance, in voxels of the level
-    iterations: tuple[int, ...] = (15, 10)  # per level
+    iterations: tuple[int, ...] = (4,)  # per level
+    information_scale: float = 1.0  # ICP's point-to-plane information (sum J^T J / rmse^2) times this
+    #                                 before it is fused with the features' (< 1 when neighbouring
+    #                                 points' errors are correlated; at 4 cm voxels 1 was best on
+    #                                 sim seeds 0-2, 0.1-0.3 at 2.5 cm)
     max_depth_m: float = 4.0  # points beyond are left out of ICP (their noise is large)
     min_fitness: float = 0.3  # ICP inlier share below this is a poor pair
     max_rmse_m: float = 0.03  # ICP inlier RMSE above this is a poor pair
-    gate_chi2: float = 22.46  # ICP replaces a feature estimate only within this chi^2 (6 dof, 99.9 %)
-    override_fitness_gain: float = 0.05  # ... or when its fitness is higher by this much
+    gate_chi2: float = 300.0  # ICP and features are fused when they agree within this chi^2 (6 dof; the
+    #                          covariances are ~3x too optimistic in variance: sim seeds 0-2);
+    #                           beyond, one of them is wrong: ICP replaces the features only when ...
+    override_fitness_gain: float = 0.05  # ... its fitness is higher by this much
     override_rmse_ratio: float = 0.6  # ... or its RMSE below this share of the features' RMSE
 
 
@@ -514,7 +530,7 @@ class PoseGraphConfig:
     loop_max_candidates: int = 3  # tried per new keyframe, nearest first
     optimize: bool = True  # run Open3D's global optimisation when loops were found
     edge_prune_threshold: float = 0.25
-    preference_loop_closure: float = 1.0
+    preference_loop_closure: float = 2.0  # Open3D: > 1 favours loop closures over odometry
 
 
 @dataclass

@@ -23,7 +23,8 @@ def cloud_command(
     disparity: bool = typer.Option(False, "--disparity", help="Depth images hold raw Kinect disparity."),
     features: Optional[str] = typer.Option(None, "--features", help="sift (default), orb or auto."),
     weights: Optional[str] = typer.Option(
-        None, "--weights", help="depth (default: w = 1/(sigma_Z1^2 + sigma_Z2^2)) or none."),
+        None, "--weights", help="ray (default: the depth noise along each point's ray), depth (the "
+        "paper's scalar w = 1/(sigma_Z1^2 + sigma_Z2^2)) or none."),
     loop: bool = typer.Option(False, "--loop", help="The walk ends where it started: measure the "
                               "closing error and close the loop."),
     fast: bool = typer.Option(False, "--fast", help="ORB features, coarser clouds, one ICP level."),
@@ -69,8 +70,8 @@ def cloud_command(
     if feat.kind not in ("sift", "orb", "auto"):
         raise InputError(f"--features must be sift, orb or auto, got {feat.kind!r}")
     est = c.estimate if weights is None else dataclasses.replace(c.estimate, weights=weights)
-    if est.weights not in ("depth", "none"):
-        raise InputError(f"--weights must be depth or none, got {est.weights!r}")
+    if est.weights not in ("ray", "depth", "none"):
+        raise InputError(f"--weights must be ray, depth or none, got {est.weights!r}")
     icp_cfg = c.icp if icp is None else dataclasses.replace(c.icp, enabled=icp)
     fuse_cfg = dataclasses.replace(c.fuse, tsdf=tsdf or c.fuse.tsdf)
     c = dataclasses.replace(c, load=load, features=feat, estimate=est, icp=icp_cfg, fuse=fuse_cfg)

@@ -56,13 +56,14 @@ class FrameCloud:
     points: np.ndarray  # (N, 3) float64
     normals: np.ndarray  # (N, 3) unit, towards the camera
     colors: np.ndarray | None = None  # (N, 3) float in [0, 1]
+    compacted: bool = False
     _levels: dict = field(default_factory=dict, repr=False)
     _fpfh: dict = field(default_factory=dict, repr=False)
 
     def level(self, voxel: float):
         """The Open3D cloud downsampled to ``voxel`` metres (cached)."""
         pc = self._levels.get(voxel)
-        if pc is None and len(self.points) == 0 and self._levels:
+        if pc is None and self.compacted:
             raise ValueError(f"level {voxel} m was not kept when the cloud was compacted")
         if pc is None:
             o3d = _o3d()
@@ -81,6 +82,7 @@ class FrameCloud:
         self.points = self.points[:0]
         self.normals = self.normals[:0]
         self.colors = None
+        self.compacted = True
 
     def fpfh(self, voxel: float, radius: float):
         """FPFH features of the ``voxel`` level (cached)."""

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -140,8 +140,9 @@ class PairResult:
 def _photometric(a: Frame, b: Frame, kind: str, rig: Rig, cfg: CloudConfig,
                  noise: KinectNoise, rng: np.random.Generator):
     """Feature estimate of T_ab: (T, cov, sigma0, matches, inliers, weak) with T None when
-    fewer than ``min_inliers`` inliers remain; ``weak`` is then RANSAC's estimate from the
-    few there were (a guess for the geometric branch), or None."""
+    fewer than ``min_inliers`` inliers remain; ``weak`` is then ``(T, cov)`` of the few there
+    were (at least 4; cov None below 4, or when they are degenerate), a guess and a soft
+    constraint for the geometric branch, or None."""
     kpa, Xa, za = a.features(kind, rig, cfg, noise)
     kpb, Xb, zb = b.features(kind, rig, cfg, noise)
     m = features.match(kpa, kpb, cfg.features)
@@ -156,101 +157,182 @@ def _photometric(a: Frame, b: Frame, kind: str, rig: Rig, cfg: CloudConfig,
         return None, None, float("nan"), n_match, 0, None
     inl = rs.inliers
     n_in = int(np.count_nonzero(inl))
-    if n_in < cfg.estimate.min_inliers:
-        return None, None, float("nan"), n_match, n_in, rs.T
-    if cfg.estimate.weights == "depth":
-        w = noise.pair_weights(zP[inl], zQ[inl])
-    else:
-        w = np.ones(n_in)
-    try:
-        lsq = estimate.weighted_lsq(P[inl], Q[inl], w, rs.T, cfg.estimate)
-    except ValueError:  # degenerate inliers (e.g. nearly collinear)
-        return None, None, float("nan"), n_match, n_in, rs.T
+    lsq = None
+    if n_in >= 4:
+        w = _weights(P[inl], Q[inl], zP[inl], zQ[inl], rs.T, rig, cfg, noise)
+        try:
+            lsq = estimate.weighted_lsq(P[inl], Q[inl], w, rs.T, cfg.estimate)
+        except ValueError:  # degenerate inliers (e.g. nearly collinear)
+            lsq = None
+    if n_in < cfg.estimate.min_inliers or lsq is None:
+        weak = (rs.T, None) if lsq is None else (lsq.T, lsq.cov)
+        return None, None, float("nan"), n_match, n_in, weak
     return lsq.T, lsq.cov, float(lsq.sigma0), n_match, n_in, None
 
 
 def _refine(a: Frame, b: Frame, T, cov, cfg: CloudConfig, target_cam, kind: str):
-    """ICP refinement of a feature estimate, gated by the features' covariance.
+    """ICP refinement of a feature estimate, fused with it by their information matrices.
 
-    ICP on depth alone slides along planar walls and is pulled towards zero motion by the
-    camera-fixed pattern of the Kinect's disparity quantization; a feature estimate with many
-    inliers is then the better one. So the ICP result replaces the features' only when the
-    change is consistent with the features' covariance (chi^2 of the 6-vector
-    delta = log(T_icp T_feat^-1) at most ``icp.gate_chi2``), i.e. where the features are weak,
-    or when the depth plainly rejects the features (ICP's fitness higher by
-    ``override_fitness_gain``, or its RMSE below ``override_rmse_ratio`` times the features'):
-    features locked onto a repeated pattern.
+    The two are complementary: the feature pairs pin the motion along planar walls, where ICP
+    slides (and where the camera-fixed pattern of the Kinect's disparity quantization pulls it
+    towards zero motion); the dense depth pins the rotation and the motion across the surfaces.
+    With ``delta = log(T_icp T_feat^-1)``, ``I_f = cov^-1`` and ``I_icp`` ICP's point-to-plane
+    information times ``icp.information_scale`` (its points' errors are not independent), the
+    fused pose is ``exp((I_f + I_icp)^-1 I_icp delta) T_feat`` with covariance
+    ``(I_f + I_icp)^-1``. When the two disagree beyond ``icp.gate_chi2`` one of them is wrong:
+    ICP wins only when the depth plainly rejects the features (fitness higher by
+    ``override_fitness_gain``, or RMSE below ``override_rmse_ratio`` of the features': features
+    locked onto a repeated pattern), else the features stay.
     Returns (T, cov, fit, note); T is None when neither fits within the ICP limits."""
     fit = geometric.icp(b.cloud, a.cloud, T, cfg.icp, target_cam)
-    chi2 = _chi2(T, fit.T, cov)
-    if not fit.poor(cfg.icp) and chi2 <= cfg.icp.gate_chi2:
-        return fit.T, _icp_cov(fit), fit, ""
+    ok_cov = cov is not None and np.all(np.isfinite(cov))
+    if not fit.poor(cfg.icp) and ok_cov:
+        I_f = np.linalg.inv(cov)
+        I_i = fit.information * (cfg.icp.information_scale / max(fit.rmse, 1e-4) ** 2)
+        delta = se3.log(fit.T @ se3.invert(T))
+        try:
+            chi2 = float(delta @ np.linalg.solve(cov + np.linalg.inv(I_i + 1e-12 * np.eye(6)), delta))
+        except np.linalg.LinAlgError:
+            chi2 = float("inf")
+        if chi2 <= cfg.icp.gate_chi2:
+            fused_cov = np.linalg.inv(I_f + I_i)
+            x = fused_cov @ (I_i @ delta)
+            T_fused = se3.exp(x) @ T
+            return T_fused, fused_cov, fit, ""
+    elif not fit.poor(cfg.icp):
+        return fit.T, _icp_cov(fit, cfg.icp.information_scale), fit, ""
+    else:
+        chi2 = float("nan")
     feat = geometric.evaluate(b.cloud, a.cloud, T, cfg.icp, target_cam)
     dist, ang = se3.pose_error(T, fit.T)
     if not fit.poor(cfg.icp) and (fit.fitness > feat.fitness + cfg.icp.override_fitness_gain
                                   or fit.rmse < cfg.icp.override_rmse_ratio * feat.rmse):
-        # the depth clearly prefers ICP: the features locked onto a wrong (e.g. repeated) pattern
-        return fit.T, _icp_cov(fit), fit, (
+        return fit.T, _icp_cov(fit, cfg.icp.information_scale), fit, (
             f"ICP moved the {kind} estimate by {dist * 100:.2f} cm / {np.degrees(ang):.2f} deg "
             f"(chi2 {chi2:.0f}) and fits the depth better (fitness {fit.fitness:.2f} vs "
             f"{feat.fitness:.2f}, rmse {fit.rmse * 100:.2f} vs {feat.rmse * 100:.2f} cm): kept ICP")
     if feat.poor(cfg.icp):
-        why = "ICP" if fit.poor(cfg.icp) else "the features (ICP's change failed the gate)"
-        return None, None, feat, (f"poor depth fit of {why} after the {kind} estimate "
-                                  f"(fitness {feat.fitness:.2f}, rmse {feat.rmse * 100:.1f} cm)")
-    note = (f"ICP moved the {kind} estimate by {dist * 100:.2f} cm / {np.degrees(ang):.2f} deg "
-            f"(chi2 {chi2:.0f}); kept the features")
-    return T, cov, feat, note
+        return None, None, feat, (f"poor depth fit after the {kind} estimate (fitness "
+                                  f"{feat.fitness:.2f}, rmse {feat.rmse * 100:.1f} cm)")
+    return T, cov, feat, (f"ICP moved the {kind} estimate by {dist * 100:.2f} cm / "
+                          f"{np.degrees(ang):.2f} deg (chi2 {chi2:.0f}); kept the features")
 
 
-def _chi2(T_feat: np.ndarray, T_icp: np.ndarray, cov: np.ndarray | None) -> float:
-    """Mahalanobis chi^2 of the change from ``T_feat`` to ``T_icp`` under ``cov``."""
-    if cov is None or not np.all(np.isfinite(cov)):
-        return 0.0
-    delta = se3.log(T_icp @ se3.invert(T_feat))
-    try:
-        return float(delta @ np.linalg.solve(cov, delta))
-    except np.linalg.LinAlgError:
-        return 0.0
+def _geometric(a: Frame, b: Frame, cfg: CloudConfig, target_cam, weak, prior, dt):
+    """The geometric branch: ICP (coarse to fine, ``geometric.icp_voxels_m``) from every guess
+    there is (the few photometric inliers' estimate, the prior motion, the identity, FPFH +
+    RANSAC); of the fits within the ICP limits and a hand-held camera's speed, the one with the
+    highest fitness wins (the one nearest the prior among equals). It is then fused, by
+    information, with what else is known in the directions where a planar scene leaves ICP
+    free to slide: the few photometric inliers' estimate and the constant-velocity prior
+    (``geometric.prior_accel_mps2``, ``prior_angular_accel_rps2``: the motion may change by
+    ``a dt^2``). Returns (T, cov, fit, mode, why-not)."""
+    g_cfg = cfg.geometric
+    icp_cfg = replace(cfg.icp, voxels_m=tuple(g_cfg.icp_voxels_m),
+                      iterations=tuple(g_cfg.icp_iterations))
+    weak_T, weak_cov = weak if weak is not None else (None, None)
+    guesses = [("icp", g) for g in (weak_T, prior) if g is not None] + [("icp", np.eye(4))]
+    best, why = None, "no geometric fit passed the ICP limits"
 
+    def key(name, g):
+        near = se3.pose_error(prior, g.T)[0] if prior is not None else 0.0
+        return (round(g.fitness - (0.02 if name == "geometric" else 0.0), 2), -near)
 
-def _geometric(a: Frame, b: Frame, cfg: CloudConfig, target_cam, weak, prior):
-    """The geometric branch: ICP from every guess there is (the few photometric inliers'
-    RANSAC estimate, the prior motion, the identity, FPFH + RANSAC), the best fit (highest
-    fitness) that is not poor wins. Returns (T, cov, fit, mode, why-not)."""
-    guesses = [("icp", g) for g in (weak, prior) if g is not None] + [("icp", np.eye(4))]
-    best = None
-    for name, guess in guesses:
-        g = geometric.icp(b.cloud, a.cloud, guess, cfg.icp, target_cam)
-        if not g.poor(cfg.icp) and (best is None or g.fitness > best[1].fitness):
+    def consider(name, g):
+        nonlocal best, why
+        if g.poor(icp_cfg):
+            return
+        if not _plausible(g.T, dt, cfg):
+            why = "the geometric fits imply an implausible motion"
+            return
+        if best is None or key(name, g) > key(*best):
             best = (name, g)
-    coarse = geometric.fpfh_ransac(b.cloud, a.cloud, cfg.geometric, seed=a.index * 7919 + b.index)
-    if coarse is not None:
-        g = geometric.icp(b.cloud, a.cloud, coarse.T, cfg.icp, target_cam)
-        if not g.poor(cfg.icp) and (best is None or g.fitness > best[1].fitness + 0.02):
-            best = ("geometric", g)
+
+    for name, guess in guesses:
+        consider(name, geometric.icp(b.cloud, a.cloud, guess, icp_cfg, target_cam))
+    if best is None or best[1].fitness < 0.9:
+        coarse = geometric.fpfh_ransac(b.cloud, a.cloud, g_cfg, seed=a.index * 7919 + b.index)
+        if coarse is not None:
+            consider("geometric", geometric.icp(b.cloud, a.cloud, coarse.T, icp_cfg, target_cam))
     if best is None:
-        return None, None, None, "failed", "no geometric fit passed the ICP limits"
+        return None, None, None, "failed", why
     name, g = best
-    return g.T, _icp_cov(g), g, name, ""
+    terms = []
+    if weak_T is not None and weak_cov is not None:
+        terms.append((weak_T, weak_cov))
+    if prior is not None and dt is not None and dt > 0:
+        st, sr = g_cfg.prior_accel_mps2 * dt * dt, g_cfg.prior_angular_accel_rps2 * dt * dt
+        terms.append((prior, np.diag([sr * sr] * 3 + [st * st] * 3)))
+    T, cov = _fuse(g.T, g.information * (g_cfg.information_scale / max(g.rmse, 1e-4) ** 2),
+                   terms, cfg.icp.gate_chi2)
+    return T, cov, g, name, ""
 
 
-def _icp_cov(res: geometric.IcpResult) -> np.ndarray | None:
-    """Covariance of an ICP pose: rmse^2 times the inverse of Open3D's unit-noise information."""
+def _fuse(T0: np.ndarray, I0: np.ndarray, terms, gate: float):
+    """Fuse pose ``T0`` (information ``I0``) with ``terms`` ``(T_k, cov_k)`` by information,
+    linearised at T0 (left perturbation, rotation first); a term further than ``gate`` (chi^2
+    of its difference under its covariance plus T0's) is left out. Returns (T, cov)."""
+    I = I0.copy()
+    b = np.zeros(6)
+    C0 = np.linalg.pinv(I0)
+    for T_k, cov_k in terms:
+        if cov_k is None or not np.all(np.isfinite(cov_k)):
+            continue
+        d = se3.log(T_k @ se3.invert(T0))
+        try:
+            chi2 = float(d @ np.linalg.solve(cov_k + C0, d))
+            I_k = np.linalg.inv(cov_k)
+        except np.linalg.LinAlgError:
+            continue
+        if chi2 > gate:
+            continue
+        I += I_k
+        b += I_k @ d
+    cov = np.linalg.inv(I + 1e-12 * np.eye(6))
+    return se3.exp(cov @ b) @ T0, cov
+
+
+def _plausible(T: np.ndarray, dt: float | None, cfg: CloudConfig) -> bool:
+    """Whether relative pose ``T`` over ``dt`` seconds is within a hand-held camera's speed and
+    turn rate (always True when ``dt`` is unknown, e.g. numbered frames)."""
+    if dt is None or not dt > 0:
+        return True
+    d, ang = se3.pose_error(np.eye(4), T)
+    g = cfg.geometric
+    return d <= g.max_speed_mps * dt and np.degrees(ang) <= g.max_turn_dps * dt
+
+
+def _weights(P, Q, zP, zQ, T, rig: Rig, cfg: CloudConfig, noise: KinectNoise):
+    """The least-squares weights of ``cfg.estimate.weights``: ``ray`` per-pair 3x3 information
+    (depth noise along each point's ray plus 0.5 px laterally), ``depth`` the paper's scalar
+    weights, ``none`` ones."""
+    kind = cfg.estimate.weights
+    if kind == "ray":
+        f = 0.5 * (rig.color.fx + rig.color.fy)
+        return estimate.ray_information(P, Q, noise, f=f, R=T[:3, :3])
+    if kind in ("depth", "none"):
+        return estimate.scalar_weights(zP, zQ, noise, cfg.estimate)
+    raise ValueError(f"cloud.estimate.weights must be ray, depth or none, got {kind!r}")
+
+
+def _icp_cov(res: geometric.IcpResult, scale: float = 0.2) -> np.ndarray | None:
+    """Covariance of an ICP pose: rmse^2 / ``scale`` (``icp.information_scale``) times the
+    inverse of the point-to-plane information."""
     try:
-        return np.linalg.inv(res.information) * max(res.rmse, 1e-4) ** 2
+        return np.linalg.inv(res.information) * max(res.rmse, 1e-4) ** 2 / scale
     except np.linalg.LinAlgError:
         return None
 
 
 def register_pair(a: Frame, b: Frame, rig: Rig, cfg: CloudConfig, prior: np.ndarray | None = None,
                   noise: KinectNoise = KINECT_V1_NOISE, rng: np.random.Generator | None = None,
-                  loop: bool = False) -> PairResult:
+                  loop: bool = False, dt: float | None = None) -> PairResult:
     """Register frame ``b`` to frame ``a`` (T_ab maps b's points into a); see the module text.
 
     ``prior`` is a guess of T_ab (e.g. the previous pair's motion) for the geometric branch;
     ``loop`` marks a loop-closure pair (mode ``loop`` when it succeeds, and no constant-velocity
-    guess is tried)."""
+    guess is tried); ``dt`` the time between the frames (s) when known: a result implying more
+    than ``geometric.max_speed_mps`` / ``max_turn_dps`` is refused."""
     t0 = time.perf_counter()
     rng = rng if rng is not None else np.random.default_rng(a.index * 100003 + b.index)
     kinds = {"auto": ("orb", "sift"), "sift": ("sift",), "orb": ("orb",)}.get(cfg.features.kind)
@@ -263,6 +345,10 @@ def register_pair(a: Frame, b: Frame, rig: Rig, cfg: CloudConfig, prior: np.ndar
     weak = None
     for kind in kinds:
         T, cov, sigma0, n_match, n_in, weak = _photometric(a, b, kind, rig, cfg, noise, rng)
+        if T is not None and not _plausible(T, dt, cfg):
+            note = (f"the {kind} estimate implies an implausible motion "
+                    f"({np.linalg.norm(T[:3, 3]) * 100:.1f} cm in {dt:.3f} s)")
+            T = cov = weak = None
         if T is not None:
             mode = "photometric"
             break
@@ -272,10 +358,14 @@ def register_pair(a: Frame, b: Frame, rig: Rig, cfg: CloudConfig, prior: np.ndar
     target_cam = rig.color
     if T is not None and cfg.icp.enabled:
         T, cov, fit, note = _refine(a, b, T, cov, cfg, target_cam, kind)
+        if T is not None and not _plausible(T, dt, cfg):
+            T = cov = None
+            note = "the refined estimate implies an implausible motion"
     stages["icp"] = time.perf_counter() - tick
     tick = time.perf_counter()
     if T is None and cfg.geometric.enabled:
-        T, cov, fit, mode, why = _geometric(a, b, cfg, target_cam, weak, None if loop else prior)
+        T, cov, fit, mode, why = _geometric(a, b, cfg, target_cam, weak, None if loop else prior,
+                                            dt)
         note = (note + "; " if note else "") + (
             f"{n_in} photometric inliers ({kinds[-1]}): "
             + (f"switched to {mode}" if T is not None else why))

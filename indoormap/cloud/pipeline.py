@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field, replace
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
@@ -104,7 +105,8 @@ def register_sequence(seq: RgbdSequence, rig: Rig, cfg: CloudConfig, loop: bool 
             new_keyframe = True
             state["first"] = cur
         else:
-            res = register_pair(prev, cur, rig, cfg, prior=state["velocity"], noise=noise)
+            dt = float(t[m] - t[m - 1]) if seq.layout == "tum" else None
+            res = register_pair(prev, cur, rig, cfg, prior=state["velocity"], noise=noise, dt=dt)
             res.seconds += frame_s
             for key in ("photometric", "icp", "geometric"):
                 timings[key] += res.stages.get(key, 0.0)
@@ -131,7 +133,7 @@ def register_sequence(seq: RgbdSequence, rig: Rig, cfg: CloudConfig, loop: bool 
                 _close_loops(cur, poses, segment, keyframes, rig, cfg, noise, loops, edges)
             timings["loop_closure"] += time.perf_counter() - tick
             keyframes.append((m, poses[m].copy(), cur))
-            cur.cloud.compact(tuple(cfg.icp.voxels_m) + (cfg.geometric.voxel_m,))
+            cur.cloud.compact(_levels(cfg))
         if prev is not None:
             prev.release()
         state["prev"] = cur
@@ -149,22 +151,24 @@ def register_sequence(seq: RgbdSequence, rig: Rig, cfg: CloudConfig, loop: bool 
         feat_s = time.perf_counter() - tick - load_s - prep_s
         return frame, load_s, prep_s, feat_s
 
-    # the next frame is read, turned into a cloud and its keypoints found in a second thread
-    # while the current pair registers (OpenCV and Open3D release the GIL): 2 cores
-    pool = ThreadPoolExecutor(max_workers=1)
-    pending = pool.submit(load, 0)
+    # the next frames are read, turned into clouds and their keypoints found in two worker
+    # threads while the current pair registers (OpenCV and Open3D release the GIL)
+    ahead = 2
+    pool = ThreadPoolExecutor(max_workers=ahead)
+    pending = deque(pool.submit(load, m) for m in range(min(ahead, n)))
     wall0 = time.perf_counter()
     try:
         for m in range(n):
-            cur, load_s, prep_s, feat_s = pending.result()
-            pending = pool.submit(load, m + 1) if m + 1 < n else None
+            cur, load_s, prep_s, feat_s = pending.popleft().result()
+            if m + ahead < n:
+                pending.append(pool.submit(load, m + ahead))
             timings["load"] += load_s
             timings["prepare"] += prep_s
             timings["features"] += feat_s
             add(m, cur, load_s + prep_s + feat_s)
     finally:
-        if pending is not None:
-            pending.cancel()
+        for f in pending:
+            f.cancel()
         pool.shutdown(wait=True)
     prev, first = state["prev"], state["first"]
     timings["wall_registration"] = time.perf_counter() - wall0
@@ -191,6 +195,11 @@ def register_sequence(seq: RgbdSequence, rig: Rig, cfg: CloudConfig, loop: bool 
                         [k for k, _, _ in keyframes], timings, closing, graph, warnings)
 
 
+def _levels(cfg: CloudConfig) -> tuple[float, ...]:
+    """Every voxel size a kept frame's cloud may be asked for."""
+    return tuple(cfg.icp.voxels_m) + tuple(cfg.geometric.icp_voxels_m) + (cfg.geometric.voxel_m,)
+
+
 def _close_loops(cur: Frame, poses, segment, keyframes, rig, cfg, noise, loops, edges) -> None:
     """Try loop closures of ``cur`` against earlier keyframes: near it in the same segment, or,
     for the first frame of a new segment, the last keyframes before the break."""
@@ -202,8 +211,11 @@ def _close_loops(cur: Frame, poses, segment, keyframes, rig, cfg, noise, loops, 
         same = [(k, P) for k, P, _ in keyframes if segment[k] == segment[m]]
         tries = posegraph.loop_candidates(poses[m], m, same, pg_cfg)
     frames = {k: f for k, _, f in keyframes}
+    # a loop closure must stand on photometric inliers: in planar rooms a depth-only fit of two
+    # views far apart can be confidently wrong
+    loop_cfg = replace(cfg, geometric=replace(cfg.geometric, enabled=False))
     for k in tries:
-        res = register_pair(frames[k], cur, rig, cfg, noise=noise, loop=True)
+        res = register_pair(frames[k], cur, rig, loop_cfg, noise=noise, loop=True)
         if not res.ok:
             continue
         if segment[k] == segment[m]:
