@@ -40,6 +40,13 @@ _BLOCK_ROWS = 2048
 
 _local = threading.local()
 
+#: OpenCV's SIFT reports keypoints 0.25 px right of and below where they are in the pixel-centre
+#: convention (an artefact of its doubled first octave): measured on Gaussian blobs at known
+#: sub-pixel positions (median offset +0.25 px in u and v, at any image scale). Left in, it reads
+#: the depth a quarter pixel off the keypoint's ray and biases the rotation of every pair alike
+#: (a pitch drift of 0.007-0.014 deg per pair on simulated loops).
+SIFT_OFFSET_PX = 0.25
+
 
 @dataclass
 class Keypoints:
@@ -130,6 +137,8 @@ def detect(image, cfg: FeatureConfig, kind: str | None = None, mask=None) -> Key
     if desc is None or len(keypoints) == 0:
         return Keypoints.empty(kind)
     uv = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2)
+    if kind == "sift":
+        uv -= SIFT_OFFSET_PX
     if scale < 1.0:  # pixel centres: u = (u' + 0.5) / s - 0.5
         uv = (uv + 0.5) * np.array([w0 / size[0], h0 / size[1]]) - 0.5
     response = np.array([k.response for k in keypoints], dtype=np.float64)

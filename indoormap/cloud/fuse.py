@@ -4,8 +4,8 @@ Every ``frame_step``-th registered frame contributes every ``stride``-th pixel w
 [min depth, ``max_depth_m``], coloured from its colour image, moved by its pose. Chunks of frames
 are voxel-downsampled as they come (Open3D averages the points and colours of a voxel) so that
 memory stays bounded, and the union is downsampled once more at the end. ``tsdf`` also integrates
-the frames into Open3D's scalable TSDF volume and extracts a triangle mesh (colour from the
-images) for viewers that prefer surfaces.
+the frames into Open3D's uniform TSDF volume over the cloud's bounds and extracts a triangle
+mesh (colour from the images) for viewers that prefer surfaces.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from .geometric import _ray_grid
 log = logging.getLogger(__name__)
 
 _CHUNK_POINTS = 2_000_000
+_TSDF_MAX_RES = 320  # voxels along the longest side of the TSDF box (320^3: ~0.7 GB)
 
 
 def frame_points(rgb: np.ndarray, depth: np.ndarray, rig: Rig, cfg: FuseConfig,
@@ -51,16 +52,11 @@ def frame_points(rgb: np.ndarray, depth: np.ndarray, rig: Rig, cfg: FuseConfig,
 def fuse(frames: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray]], rig: Rig, cfg: FuseConfig,
          progress: Callable[[], None] | None = None):
     """Fuse ``(rgb, depth, pose)`` triples (pose camera-to-reference) into one Open3D cloud;
-    returns ``(cloud, mesh or None, frames used)``."""
+    returns ``(cloud, frames used)``."""
     import open3d as o3d  # noqa: PLC0415
 
     acc = o3d.geometry.PointCloud()
     pts, cols, n_pts, used = [], [], 0, 0
-    volume = None
-    if cfg.tsdf:
-        volume = o3d.pipelines.integration.ScalableTSDFVolume(
-            voxel_length=cfg.tsdf_voxel_m, sdf_trunc=4 * cfg.tsdf_voxel_m,
-            color_type=o3d.pipelines.integration.TSDFVolumeColorType.RGB8)
 
     def flush():
         nonlocal acc, pts, cols, n_pts
@@ -76,22 +72,41 @@ def fuse(frames: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray]], rig: Rig, 
         cols.append(C)
         n_pts += len(P)
         used += 1
-        if volume is not None and rig.registered:
-            cam = rig.color
-            img = o3d.geometry.RGBDImage.create_from_color_and_depth(
-                o3d.geometry.Image(np.ascontiguousarray(rgb)),
-                o3d.geometry.Image(np.ascontiguousarray(depth.astype(np.float32))),
-                depth_scale=1.0, depth_trunc=cfg.max_depth_m, convert_rgb_to_intensity=False)
-            intr = o3d.camera.PinholeCameraIntrinsic(cam.width, cam.height, cam.fx, cam.fy,
-                                                     cam.cx, cam.cy)
-            volume.integrate(img, intr, np.linalg.inv(pose))
         if n_pts >= _CHUNK_POINTS:
             flush()
         if progress is not None:
             progress()
     flush()
-    mesh = None
-    if volume is not None:
-        mesh = volume.extract_triangle_mesh()
-        mesh.compute_vertex_normals()
-    return acc, mesh, used
+    return acc, used
+
+
+def tsdf_mesh(frames: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray]], rig: Rig,
+              cfg: FuseConfig, lo: np.ndarray, hi: np.ndarray):
+    """A coloured triangle mesh from ``(rgb, depth, pose)`` triples integrated into Open3D's
+    uniform TSDF volume over the box ``lo``..``hi`` (e.g. the fused cloud's bounds) with a
+    margin; the voxel is ``cfg.tsdf_voxel_m``, coarser when the box would need more than
+    ``_TSDF_MAX_RES`` voxels along a side. Registered depth only. Returns ``(mesh, voxel)``.
+
+    (Open3D's scalable volume and the tensor voxel-block grid returned empty meshes on the
+    frames tried here, Open3D 0.19/0.20 on the CPU; the uniform volume does not.)"""
+    import open3d as o3d  # noqa: PLC0415
+
+    margin = 4 * cfg.tsdf_voxel_m
+    lo = np.asarray(lo, float) - margin
+    length = float(np.max(np.asarray(hi, float) + margin - lo))
+    res = int(min(max(np.ceil(length / cfg.tsdf_voxel_m), 8), _TSDF_MAX_RES))
+    voxel = length / res
+    volume = o3d.pipelines.integration.UniformTSDFVolume(
+        length=length, resolution=res, sdf_trunc=4 * voxel,
+        color_type=o3d.pipelines.integration.TSDFVolumeColorType.RGB8, origin=lo)
+    cam = rig.color
+    intr = o3d.camera.PinholeCameraIntrinsic(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy)
+    for rgb, depth, pose in frames:
+        img = o3d.geometry.RGBDImage.create_from_color_and_depth(
+            o3d.geometry.Image(np.ascontiguousarray(rgb)),
+            o3d.geometry.Image(np.ascontiguousarray(depth.astype(np.float32))),
+            depth_scale=1.0, depth_trunc=cfg.max_depth_m, convert_rgb_to_intensity=False)
+        volume.integrate(img, intr, np.linalg.inv(pose))
+    mesh = volume.extract_triangle_mesh()
+    mesh.compute_vertex_normals()
+    return mesh, voxel

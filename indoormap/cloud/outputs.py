@@ -95,7 +95,8 @@ def summary_body(reg: Registration, seq, rig, fused: dict, loop: bool) -> dict:
         "median_inliers": float(np.median([p.inliers for p in ok_pairs])) if ok_pairs else None,
         "median_icp_rmse_m": _nanmedian([p.rmse for p in ok_pairs]),
         "median_icp_fitness": _nanmedian([p.fitness for p in ok_pairs]),
-        "pairs_per_second": float(len(pair_s) / pair_s.sum()) if pair_s.sum() > 0 else None,
+        "pairs_per_second": (float(len(pair_s) / reg.timings["wall_registration"])
+                             if reg.timings.get("wall_registration") else None),
         "stage_seconds": {k: round(v, 4) for k, v in reg.timings.items()},
         "loop": loop, **fused,
         "unpaired": seq.unpaired,
@@ -177,7 +178,7 @@ def plot_registration(path: Path, reg: Registration, cloud_points: np.ndarray | 
     ax.set_xlabel("m")
     ax.set_ylabel("m")
     ax.set_title("camera track from above")
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper left", framealpha=0.85)
     ax.grid(alpha=0.3)
 
     ax2 = fig.add_subplot(2, 2, 2)
@@ -204,7 +205,7 @@ def plot_registration(path: Path, reg: Registration, cloud_points: np.ndarray | 
         ax3b.plot(j, fit, ".", ms=3, c="tab:gray", label="ICP fitness")
         ax3b.set_ylim(0, 1.05)
         ax3b.set_ylabel("fitness")
-        ax3.legend(fontsize=7, loc="upper left")
+        ax3.legend(fontsize=7, loc="lower left", framealpha=0.85)
     ax3.set_xlabel("frame")
     ax3.set_ylabel("ICP RMSE (cm)")
     ax3.grid(alpha=0.3)
@@ -218,8 +219,10 @@ def write_cloud_outputs(out: Path, reg: Registration, seq, rig, cloud, mesh, fus
     write_trajectory(out / "trajectory.tum", reg)
     write_pairs(out / "pairs.csv", reg)
     write_cloud(out / "cloud.ply", cloud)
-    if mesh is not None:
+    if mesh is not None and len(mesh.triangles):
         write_mesh(out / "mesh.ply", mesh)
+    elif mesh is not None:
+        reg.warnings.append("the TSDF volume is empty: no mesh.ply")
     plot_registration(out / "registration.png", reg, np.asarray(cloud.points))
     body = summary_body(reg, seq, rig, fused, loop)
     write_summary(out, body, config, inputs)

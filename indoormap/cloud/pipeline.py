@@ -36,10 +36,11 @@ log = logging.getLogger(__name__)
 
 
 def fast_preset(cfg: CloudConfig) -> CloudConfig:
-    """The ``--fast`` settings: ORB keypoints (500), a coarser depth cloud (every 4th pixel) and
-    one ICP level at 5 cm."""
-    return replace(cfg, features=replace(cfg.features, kind="orb", max_keypoints=500),
-                   icp=replace(cfg.icp, stride=4, voxels_m=(0.05,), iterations=(10,)))
+    """The ``--fast`` settings: ORB keypoints (500, on the full image), a coarser depth cloud
+    (every 4th pixel) and one ICP level at 5 cm with 3 iterations."""
+    return replace(cfg, features=replace(cfg.features, kind="orb", max_keypoints=500,
+                                         detect_scale=1.0),
+                   icp=replace(cfg.icp, stride=4, voxels_m=(0.05,), iterations=(3,)))
 
 
 @dataclass

@@ -13,7 +13,7 @@ import numpy as np
 from ..config import Config, to_dict
 from ..output import output_folder
 from .camera import Rig
-from .fuse import fuse
+from .fuse import fuse, tsdf_mesh
 from .io import RgbdSequence
 from .outputs import write_cloud_outputs
 from .pipeline import register_sequence
@@ -32,6 +32,11 @@ def run_cloud(seq: RgbdSequence, rig: Rig, cfg: Config, out: str | Path, loop: b
     idx = list(range(len(seq))) if frames is None else list(frames)
     n = len(idx)
     _check_camera(seq, rig)
+    if cfg.cloud.fuse.tsdf and not rig.registered:
+        from ..errors import InputError
+
+        raise InputError("--tsdf needs depth registered to the colour images (the camera file "
+                         "has a 'depth' part)", path=camera_spec or seq.folder)
 
     def tick(m: int) -> None:
         if m % 10 == 0 or m == n - 1:
@@ -51,12 +56,17 @@ def run_cloud(seq: RgbdSequence, rig: Rig, cfg: Config, out: str | Path, loop: b
                 rgb, depth = seq.load(idx[m])
                 yield rgb, depth, reg.poses[m]
 
-        cloud, mesh, used = fuse(triples(), rig, cfg.cloud.fuse)
-        fuse_s = time.perf_counter() - tick_f
-        reg.timings["fuse"] = fuse_s
+        cloud, used = fuse(triples(), rig, cfg.cloud.fuse)
+        reg.timings["fuse"] = time.perf_counter() - tick_f
         fused = {"fused_frames": used, "fused_points": len(cloud.points)}
-        if mesh is not None:
-            fused["mesh_triangles"] = len(mesh.triangles)
+        mesh = None
+        if cfg.cloud.fuse.tsdf and len(cloud.points):
+            say("integrating the TSDF mesh")
+            tick_f = time.perf_counter()
+            mesh, voxel = tsdf_mesh(triples(), rig, cfg.cloud.fuse, cloud.get_min_bound(),
+                                    cloud.get_max_bound())
+            reg.timings["tsdf"] = time.perf_counter() - tick_f
+            fused.update(mesh_triangles=len(mesh.triangles), tsdf_voxel_m=voxel)
         say("writing outputs")
         fused["total_seconds"] = time.perf_counter() - t0
         inputs = [seq.folder] + ([Path(camera_spec)] if camera_spec and Path(camera_spec).is_file() else [])

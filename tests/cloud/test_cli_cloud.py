@@ -18,6 +18,7 @@ import scenes_rgbd as sc  # noqa: E402
 
 from indoormap.cli.main import main  # noqa: E402
 from indoormap.cloud import se3  # noqa: E402
+from indoormap.cloud.camera import camera_preset  # noqa: E402
 from indoormap.cloud.io import read_rgbd  # noqa: E402
 from indoormap.cloud.odometry import MODES  # noqa: E402
 from indoormap.cloud.run import run_cloud  # noqa: E402
@@ -239,3 +240,30 @@ def test_cli_corrupt_colour_png_in_a_later_frame(folder, tmp_path, capsys):
     data = cpath.read_bytes()
     cpath.write_bytes(data[: len(data) // 2])
     _expect_refusal(capsys, [src, "--camera", src / "camera.json"], tmp_path / "o", [cpath])
+
+
+def test_cli_tsdf_writes_a_mesh_on_the_room(folder, tmp_path, capsys):
+    import open3d as o3d
+
+    out = tmp_path / "mesh"
+    code, so, se = _cli([folder, "-o", out, "--camera", folder / "camera.json", "--tsdf"], capsys)
+    assert code == 0, se
+    mesh = o3d.io.read_triangle_mesh(str(out / "mesh.ply"))
+    assert len(mesh.triangles) > 1000 and mesh.has_vertex_colors()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["mesh_triangles"] == len(mesh.triangles) and s["tsdf_voxel_m"] > 0
+    # the mesh lies where the fused cloud is (same frame)
+    cloud = o3d.io.read_point_cloud(str(out / "cloud.ply"))
+    d = np.asarray(o3d.geometry.PointCloud(mesh.vertices).compute_point_cloud_distance(cloud))
+    assert np.median(d) < 0.03
+
+
+def test_cli_tsdf_refused_for_unregistered_depth(tmp_path, capsys):
+    from indoormap.sim.rgbd import simulate_rgbd
+
+    src = tmp_path / "unreg"
+    simulate_rgbd(src, seed=0, frames=3, registered=False,
+                  camera=camera_preset("kinect-v1").scaled(160, 120))
+    line = _expect_refusal(capsys, [src, "--camera", src / "camera.json", "--tsdf"],
+                           tmp_path / "o", [src / "camera.json"])
+    assert "--tsdf needs depth registered" in line

@@ -156,3 +156,23 @@ def test_redwood_consecutive_frames_match():
         m = match(a, b, CFG)
         shift = np.linalg.norm(a.uv[m[:, 0]] - b.uv[m[:, 1]], axis=1)
         assert len(m) > 200 and np.median(shift) < 10.0  # 33 ms apart: small image motion
+
+
+def test_sift_positions_are_in_the_pixel_centre_convention():
+    """OpenCV's SIFT reports blobs 0.25 px right of and below their centre; detect() corrects
+    it, at full size and on a resized image alike."""
+    h, w = 240, 320
+    v, u = np.mgrid[0:h, 0:w]
+    rng = np.random.default_rng(3)
+    img = np.full((h, w), 128.0)
+    pts = rng.uniform((20, 20), (w - 20, h - 20), size=(40, 2))
+    for (cx, cy), s, sign in zip(pts, rng.uniform(2, 4, 40), rng.choice([-1, 1], 40)):
+        img += sign * 90 * np.exp(-((u - cx) ** 2 + (v - cy) ** 2) / (2 * s * s))
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    for scale in (1.0, 0.75):
+        kp = detect(img, FeatureConfig(detect_scale=scale), kind="sift")
+        d = np.linalg.norm(kp.uv[:, None] - pts[None], axis=2)
+        near = d.min(axis=1) < 1.5
+        assert near.sum() >= 30
+        off = kp.uv[near] - pts[d[near].argmin(axis=1)]
+        assert np.all(np.abs(np.median(off, axis=0)) < 0.08 / scale), (scale, np.median(off, axis=0))
