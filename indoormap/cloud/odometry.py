@@ -233,6 +233,7 @@ def _geometric(a: Frame, b: Frame, cfg: CloudConfig, target_cam, weak, prior, dt
     weak_T, weak_cov = weak if weak is not None else (None, None)
     guesses = [("icp", g) for g in (weak_T, prior) if g is not None] + [("icp", np.eye(4))]
     best, why = None, "no geometric fit passed the ICP limits"
+    slid = []  # fits within the ICP limits that moved too far: ICP sliding on a plain view
 
     def key(name, g):
         near = se3.pose_error(prior, g.T)[0] if prior is not None else 0.0
@@ -244,6 +245,7 @@ def _geometric(a: Frame, b: Frame, cfg: CloudConfig, target_cam, weak, prior, dt
             return
         if not _plausible(g.T, dt, cfg):
             why = "the geometric fits imply an implausible motion"
+            slid.append((name, g))
             return
         if best is None or key(name, g) > key(*best):
             best = (name, g)
@@ -254,15 +256,23 @@ def _geometric(a: Frame, b: Frame, cfg: CloudConfig, target_cam, weak, prior, dt
         coarse = geometric.fpfh_ransac(b.cloud, a.cloud, g_cfg, seed=a.index * 7919 + b.index)
         if coarse is not None:
             consider("geometric", geometric.icp(b.cloud, a.cloud, coarse.T, icp_cfg, target_cam))
-    if best is None:
-        return None, None, None, "failed", why
-    name, g = best
     terms = []
     if weak_T is not None and weak_cov is not None:
         terms.append((weak_T, weak_cov))
     if prior is not None and dt is not None and dt > 0:
         st, sr = g_cfg.prior_accel_mps2 * dt * dt, g_cfg.prior_angular_accel_rps2 * dt * dt
         terms.append((prior, np.diag([sr * sr] * 3 + [st * st] * 3)))
+    if best is None and slid and prior is not None and any(cov is not None for _, cov in terms):
+        # a plain view: ICP slid along it; the prior (and the few features) hold the directions
+        # it cannot see, provided the fused motion is plausible
+        name, g = min(slid, key=lambda c: se3.pose_error(prior, c[1].T)[0])
+        T, cov = _fuse(g.T, g.information * (g_cfg.information_scale / max(g.rmse, 1e-4) ** 2),
+                       terms, float("inf"))
+        if _plausible(T, dt, cfg):
+            return T, cov, g, name, ""
+    if best is None:
+        return None, None, None, "failed", why
+    name, g = best
     T, cov = _fuse(g.T, g.information * (g_cfg.information_scale / max(g.rmse, 1e-4) ** 2),
                    terms, cfg.icp.gate_chi2)
     return T, cov, g, name, ""
