@@ -69,8 +69,7 @@ class Frame:
             return (features.Keypoints.empty(kind), np.zeros((0, 3)), np.zeros(0))
         if got is None:
             t0 = time.perf_counter()
-            gray = self.rgb if self.rgb.ndim == 2 else _gray(self.rgb)
-            kp = features.detect(gray, cfg.features, kind=kind, mask=_depth_mask(self.depth, rig, cfg))
+            kp = features.detect(self.rgb, cfg.features, kind=kind, mask=_depth_mask(self.depth, rig, cfg))
             X, z = points_3d(kp.uv, self.depth, rig, cfg.correspond, noise)
             ok = np.isfinite(z)
             kp = features.Keypoints(kp.uv[ok], kp.desc[ok], kp.response[ok], kp.kind)
@@ -91,12 +90,6 @@ def _depth_mask(depth: np.ndarray, rig: Rig, cfg: CloudConfig) -> np.ndarray | N
     c = cfg.correspond
     ok = ((depth >= c.min_depth_m) & (depth <= c.max_depth_m)).astype(np.uint8)
     return cv2.erode(ok, np.ones((7, 7), np.uint8))
-
-
-def _gray(rgb: np.ndarray) -> np.ndarray:
-    import cv2
-
-    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
 
 
 def prepare_frame(index: int, t: float, rgb: np.ndarray, depth: np.ndarray, rig: Rig,
@@ -186,23 +179,16 @@ def _refine(a: Frame, b: Frame, T, cov, cfg: CloudConfig, target_cam, kind: str)
     Returns (T, cov, fit, note); T is None when neither fits within the ICP limits."""
     fit = geometric.icp(b.cloud, a.cloud, T, cfg.icp, target_cam)
     ok_cov = cov is not None and np.all(np.isfinite(cov))
+    chi2 = float("nan")
     if not fit.poor(cfg.icp) and ok_cov:
-        I_f = np.linalg.inv(cov)
         I_i = fit.information * (cfg.icp.information_scale / max(fit.rmse, 1e-4) ** 2)
-        delta = se3.log(fit.T @ se3.invert(T))
-        try:
-            chi2 = float(delta @ np.linalg.solve(cov + np.linalg.inv(I_i + 1e-12 * np.eye(6)), delta))
-        except np.linalg.LinAlgError:
-            chi2 = float("inf")
+        T_fused, fused_cov, chi2s = _fuse(T, np.linalg.inv(cov), [(fit.T, _inverse(I_i))],
+                                          cfg.icp.gate_chi2)
+        chi2 = chi2s[0]
         if chi2 <= cfg.icp.gate_chi2:
-            fused_cov = np.linalg.inv(I_f + I_i)
-            x = fused_cov @ (I_i @ delta)
-            T_fused = se3.exp(x) @ T
             return T_fused, fused_cov, fit, ""
     elif not fit.poor(cfg.icp):
         return fit.T, _icp_cov(fit, cfg.icp.information_scale), fit, ""
-    else:
-        chi2 = float("nan")
     feat = geometric.evaluate(b.cloud, a.cloud, T, cfg.icp, target_cam)
     dist, ang = se3.pose_error(T, fit.T)
     if not fit.poor(cfg.icp) and (fit.fitness > feat.fitness + cfg.icp.override_fitness_gain
@@ -266,40 +252,47 @@ def _geometric(a: Frame, b: Frame, cfg: CloudConfig, target_cam, weak, prior, dt
         # a plain view: ICP slid along it; the prior (and the few features) hold the directions
         # it cannot see, provided the fused motion is plausible
         name, g = min(slid, key=lambda c: se3.pose_error(prior, c[1].T)[0])
-        T, cov = _fuse(g.T, g.information * (g_cfg.information_scale / max(g.rmse, 1e-4) ** 2),
-                       terms, float("inf"))
+        T, cov, _ = _fuse(g.T, g.information * (g_cfg.information_scale / max(g.rmse, 1e-4) ** 2),
+                          terms, float("inf"))
         if _plausible(T, dt, cfg):
             return T, cov, g, name, ""
     if best is None:
         return None, None, None, "failed", why
     name, g = best
-    T, cov = _fuse(g.T, g.information * (g_cfg.information_scale / max(g.rmse, 1e-4) ** 2),
-                   terms, cfg.icp.gate_chi2)
+    T, cov, _ = _fuse(g.T, g.information * (g_cfg.information_scale / max(g.rmse, 1e-4) ** 2),
+                      terms, cfg.icp.gate_chi2)
     return T, cov, g, name, ""
 
 
 def _fuse(T0: np.ndarray, I0: np.ndarray, terms, gate: float):
     """Fuse pose ``T0`` (information ``I0``) with ``terms`` ``(T_k, cov_k)`` by information,
     linearised at T0 (left perturbation, rotation first); a term further than ``gate`` (chi^2
-    of its difference under its covariance plus T0's) is left out. Returns (T, cov)."""
+    of its difference under its covariance plus T0's) is left out. Returns (T, cov, the chi^2
+    of each term: inf for a term without a usable covariance)."""
     I = I0.copy()
     b = np.zeros(6)
     C0 = np.linalg.pinv(I0)
+    chi2s = []
     for T_k, cov_k in terms:
-        if cov_k is None or not np.all(np.isfinite(cov_k)):
-            continue
-        d = se3.log(T_k @ se3.invert(T0))
-        try:
-            chi2 = float(d @ np.linalg.solve(cov_k + C0, d))
-            I_k = np.linalg.inv(cov_k)
-        except np.linalg.LinAlgError:
-            continue
-        if chi2 > gate:
-            continue
-        I += I_k
-        b += I_k @ d
-    cov = np.linalg.inv(I + 1e-12 * np.eye(6))
-    return se3.exp(cov @ b) @ T0, cov
+        chi2 = float("inf")
+        if cov_k is not None and np.all(np.isfinite(cov_k)):
+            d = se3.log(T_k @ se3.invert(T0))
+            try:
+                chi2 = float(d @ np.linalg.solve(cov_k + C0, d))
+                I_k = np.linalg.inv(cov_k)
+            except np.linalg.LinAlgError:
+                chi2 = float("inf")
+            if chi2 <= gate:
+                I += I_k
+                b += I_k @ d
+        chi2s.append(chi2)
+    cov = _inverse(I)
+    return se3.exp(cov @ b) @ T0, cov, chi2s
+
+
+def _inverse(I: np.ndarray) -> np.ndarray:
+    """The inverse of an information matrix (a tiny ridge keeps a flat direction finite)."""
+    return np.linalg.inv(I + 1e-12 * np.eye(len(I)))
 
 
 def _plausible(T: np.ndarray, dt: float | None, cfg: CloudConfig) -> bool:
@@ -325,7 +318,7 @@ def _weights(P, Q, zP, zQ, T, rig: Rig, cfg: CloudConfig, noise: KinectNoise):
     raise ValueError(f"cloud.estimate.weights must be ray, depth or none, got {kind!r}")
 
 
-def _icp_cov(res: geometric.IcpResult, scale: float = 0.2) -> np.ndarray | None:
+def _icp_cov(res: geometric.IcpResult, scale: float) -> np.ndarray | None:
     """Covariance of an ICP pose: rmse^2 / ``scale`` (``icp.information_scale``) times the
     inverse of the point-to-plane information."""
     try:

@@ -8,10 +8,8 @@ import logging
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..errors import IndoorMapError
-from ..imu.outputs import write_trajectory_tum
 from ..output import write_summary
 from . import se3
 from .pipeline import Registration
@@ -25,14 +23,11 @@ PAIR_COLUMNS = ["i", "j", "mode", "matches", "inliers", "fitness", "rmse", "seco
 
 def write_trajectory(path: Path, reg: Registration) -> None:
     """``trajectory.tum``: the camera pose of every frame (camera-to-reference)."""
-    q = Rotation.from_matrix(reg.poses[:, :3, :3]).as_quat()  # x, y, z, w
-    q[q[:, 3] < 0] *= -1.0
-    wxyz = q[:, [3, 0, 1, 2]]
     pieces = len(np.unique(reg.component))
     comment = "camera-to-first-frame (x right, y down, z forward)"
     if pieces > 1:
         comment += f"; {pieces} pieces, see summary.json 'segments'"
-    write_trajectory_tum(path, reg.t, reg.poses[:, :3, 3], wxyz, comment=comment)
+    se3.write_tum(path, reg.t, reg.poses, comment=comment)
 
 
 def _stamp(t: np.ndarray, k: int) -> str:
