@@ -560,12 +560,67 @@ class CloudConfig:
 
 
 @dataclass
+class MatchConfig:
+    """Map matching of the foot track in the plan (``indoormap.fusion.mapmatch``)."""
+
+    enabled: bool = True
+    particles: int = 1500  # particles per candidate rotation
+    heading_sd_deg: float = 1.0  # heading random walk per stride (floor of the IMU's own)
+    stride_sd: float = 0.05  # position noise per stride, as a fraction of the stride length
+    scale_sd: float = 0.03  # initial spread of the stride scale (around 1) ...
+    scale_walk_sd: float = 0.002  # ... and its random walk per stride
+    start_sd_m: float = 0.3  # initial position spread around "you are here"
+    rotation_sd_deg: float = 3.0  # initial spread of the residual rotation
+    resample_ess: float = 0.5  # resample when the effective sample size falls below this share
+    wall_margin_m: float = 0.02  # wall bodies are thickness / 2 - this either side of the line
+    cell_m: float = 0.025  # raster cell of the wall test
+    stair_tol_m: float = 0.4  # a particle this close to a stair space counts as inside it
+    stair_miss_weight: float = 0.05  # weight factor of a stair footfall outside a stair space
+    recovery_inflate: float = 4.0  # noise factor of the first retry when every particle died
+    abandon_fraction: float = 0.15  # a rotation candidate is dropped past this share of recoveries
+
+
+@dataclass
+class AlignConfig:
+    """Each RGB-D capture fitted to the model's faces (``indoormap.fusion.align``)."""
+
+    enabled: bool = True
+    sample_spacing_m: float = 0.05  # spacing of the points sampled on the model's faces
+    slab_m: float = 0.3  # storey height minus this is the room height (ceiling of the model)
+    door_height_m: float = 2.0  # door openings are left out of the wall faces up to this height
+    cloud_voxel_m: float = 0.04  # the room cloud is thinned to this before ICP
+    voxels_m: tuple[float, ...] = (0.10, 0.05, 0.03)  # ICP levels, coarse to fine
+    max_distance_m: tuple[float, ...] = (0.50, 0.20, 0.08)  # correspondence distance per level
+    iterations: tuple[int, ...] = (40, 30, 30)  # per level
+    offsets_m: float = 0.4  # the first guess is also tried this far off in x and y ...
+    good_coarse_fitness: float = 0.85  # ... unless a heading from the first guess fits this well
+    min_fitness: float = 0.6  # share of cloud points within the finest distance of a face
+    max_rmse_m: float = 0.05  # RMSE of those points (Kinect v1 noise alone gives ~4 cm at 3-4 m:
+    #                          measured 3.9-4.3 cm at the true pose against the true model)
+    max_shift_m: float = 1.5  # a fit this far from the first guess is not trusted
+    forward_m: float = 0.2  # the camera is held this far ahead of the foot
+    drift: bool = True  # also fit a constant drift per frame-to-frame step of the registration
+    drift_prior_deg: float = 0.2  # prior standard deviation of that drift, per step ...
+    drift_prior_m: float = 0.005  # ... rotation and translation
+    drift_stride: int = 8  # every drift_stride-th pixel of each frame enters the drift fit
+
+
+@dataclass
+class FusionConfig:
+    """The fused pipeline (``indoormap.fusion``)."""
+
+    match: MatchConfig = field(default_factory=MatchConfig)
+    align: AlignConfig = field(default_factory=AlignConfig)
+
+
+@dataclass
 class Config:
     """The root: one section per stage."""
 
     imu: ImuConfig = field(default_factory=ImuConfig)
     plan: PlanConfig = field(default_factory=PlanConfig)
     cloud: CloudConfig = field(default_factory=CloudConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:

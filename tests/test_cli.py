@@ -53,8 +53,9 @@ def test_imu_end_to_end_contract(short_walk, tmp_path, capsys):
     assert tum.shape == (len(inp), 8)
     np.testing.assert_allclose(tum[:, 0], inp[:, 0], atol=1e-9)  # each line the sample's own stamp
     np.testing.assert_allclose(np.linalg.norm(tum[:, 4:8], axis=1), 1.0, atol=1e-5)
-    assert (out / "steps.csv").read_text().splitlines()[0] == \
-        "step,t_start,t_end,x,y,z,heading,stride,floor,stair"
+    # the contract's columns first; extra columns (heading_sd) after them
+    assert (out / "steps.csv").read_text().splitlines()[0].startswith(
+        "step,t_start,t_end,x,y,z,heading,stride,floor,stair")
     zupt = (out / "zupt.csv").read_text().splitlines()
     assert zupt[0] == "t,zero_velocity" and len(zupt) == len(inp) + 1
     s = json.loads((out / "summary.json").read_text())

@@ -67,6 +67,7 @@ def imu_command(
     from ..config import to_dict
     from ..imu.io import read_imu
     from ..imu.navigate import navigate
+    from ..imu.options import with_options
     from ..imu.outputs import PlotWorker, write_imu_outputs
     from ..output import output_folder
     from .progress import stage_progress
@@ -74,25 +75,11 @@ def imu_command(
     if verbose or quiet:
         configure_logging(verbose, quiet)
     cfg = load_cfg()
-    imu = cfg.imu
-    reader = dataclasses.replace(
-        imu.reader, format=fmt.value if fmt != Fmt.auto else imu.reader.format,
-        rate_hz=rate if rate is not None else imu.reader.rate_hz,
-        acc_unit=acc_unit or imu.reader.acc_unit, gyro_unit=gyro_unit or imu.reader.gyro_unit,
-        time_unit=time_unit or imu.reader.time_unit, topic=topic or imu.reader.topic,
-        strict=strict or imu.reader.strict)
-    det = dataclasses.replace(imu.detector, name=detector.value if detector else imu.detector.name)
-    head = dataclasses.replace(
-        imu.heading, building_azimuth_deg=building_azimuth if building_azimuth is not None
-        else imu.heading.building_azimuth_deg)
-    height = dataclasses.replace(
-        imu.height, floor_height_m=floor_height if floor_height is not None else imu.height.floor_height_m)
-    filt = dataclasses.replace(
-        imu.filter, initial_heading_deg=initial_heading if initial_heading is not None
-        else imu.filter.initial_heading_deg)
-    imu = dataclasses.replace(imu, reader=reader, detector=det, heading=head, height=height,
-                              filter=filt, plot=imu.plot and not no_plot,
-                              closed_loop=imu.closed_loop or loop)
+    imu = with_options(cfg.imu, format=fmt.value if fmt != Fmt.auto else None, rate=rate,
+                       acc_unit=acc_unit, gyro_unit=gyro_unit, time_unit=time_unit, topic=topic,
+                       strict=strict, detector=detector.value if detector else None,
+                       building_azimuth=building_azimuth, floor_height=floor_height,
+                       initial_heading=initial_heading, plot=not no_plot, loop=loop)
     cfg = dataclasses.replace(cfg, imu=imu)
 
     with output_folder(out, overwrite=overwrite) as tmp, \

@@ -96,6 +96,8 @@ from . import cloud as _cloud  # noqa: E402,F401
 from . import simulate as _simulate  # noqa: E402,F401
 from . import simulate_plan as _simulate_plan  # noqa: E402,F401
 from . import simulate_rgbd as _simulate_rgbd  # noqa: E402,F401
+from . import simulate_session as _simulate_session  # noqa: E402,F401
+from . import run as _run  # noqa: E402,F401
 
 
 def main(argv: list[str] | None = None) -> int:

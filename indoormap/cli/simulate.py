@@ -8,9 +8,11 @@ from typing import Optional
 
 import typer
 
-from .main import app
-
+# defined before importing main: main imports the simulate_* modules, which import this name
 simulate_app = typer.Typer(help="Write synthetic data with ground truth.", no_args_is_help=True)
+
+from .main import app  # noqa: E402
+
 app.add_typer(simulate_app, name="simulate")
 
 

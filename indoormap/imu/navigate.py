@@ -152,7 +152,8 @@ def navigate(rec: ImuRecording, cfg: ImuConfig | None = None,
     return Track(t=rec.t, positions=positions, quat_wxyz=quat, zero_velocity=zv,
                  raw_positions=raw_positions, steps=steps, segments=tuple(segments),
                  flights=tuple(flights), principal_direction_rad=principal, rotation_rad=rotation,
-                 figures=figures, warnings=tuple(warnings))
+                 figures=figures, warnings=tuple(warnings),
+                 yaw_sd=np.sqrt(np.maximum(ins.yaw_var, 0.0)))
 
 
 def _segment_footfalls(steps, segments, principal: float, max_dev: float) -> np.ndarray:

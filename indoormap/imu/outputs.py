@@ -24,12 +24,17 @@ def write_trajectory_tum(path: str | Path, t: np.ndarray, positions: np.ndarray,
 
 
 def write_steps_csv(path: str | Path, track: Track) -> None:
-    """``step,t_start,t_end,x,y,z,heading,stride,floor,stair``."""
+    """``step,t_start,t_end,x,y,z,heading,stride,floor,stair`` (the contract's columns), then
+    ``heading_sd``: the EKF's yaw standard deviation (rad) at the end of the stance, when the
+    track has it."""
     s = track.steps
     cols = [np.arange(s.n, dtype=float), s.t_start, s.t_end, s.xyz[:, 0], s.xyz[:, 1], s.xyz[:, 2],
             s.heading, s.stride, s.floor.astype(float), s.stair.astype(float)]
-    write_text_atomic(path, "step,t_start,t_end,x,y,z,heading,stride,floor,stair\n",
-                      format_columns(cols, [0, 6, 6, 4, 4, 4, 5, 4, 0, 0], sep=b","))
+    header, digits = "step,t_start,t_end,x,y,z,heading,stride,floor,stair", [0, 6, 6, 4, 4, 4, 5, 4, 0, 0]
+    if track.yaw_sd is not None:
+        cols.append(track.yaw_sd[np.clip(np.asarray(s.i_end) - 1, 0, len(track.yaw_sd) - 1)])
+        header, digits = header + ",heading_sd", digits + [6]
+    write_text_atomic(path, header + "\n", format_columns(cols, digits, sep=b","))
 
 
 def write_zupt_csv(path: str | Path, t: np.ndarray, zv: np.ndarray) -> None:

@@ -121,6 +121,7 @@ class Track:
     principal_direction_rad : building principal direction in the ENU frame (CCW from east,
         modulo pi/2); ``rotation_rad`` the rotation about z applied by the alignment
     figures : summary figures; warnings : tuple of lines
+    yaw_sd : (N,) standard deviation of the EKF's yaw (rad) at each sample, or None
     """
 
     t: np.ndarray
@@ -135,3 +136,4 @@ class Track:
     rotation_rad: float
     figures: dict = field(default_factory=dict)
     warnings: tuple = ()
+    yaw_sd: np.ndarray | None = None

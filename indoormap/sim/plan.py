@@ -84,38 +84,64 @@ def _check(seed, length_m, depth_m, building_azimuth_deg, easting, northing, px_
         raise InputError(f"photo size {w}x{h} is outside 320x240..12000x12000")
 
 
+def plan_to_crs_matrix(length_m: float, depth_m: float, building_azimuth_deg: float, centre_e: float,
+                       centre_n: float) -> np.ndarray:
+    """(3, 3) plan frame metres (x right, y down) -> EPSG:25832, the plan's x axis at
+    ``building_azimuth_deg`` clockwise from grid north, the floor's centre at (centre_e, centre_n)."""
+    s, c = math.sin(math.radians(building_azimuth_deg)), math.cos(math.radians(building_azimuth_deg))
+    E0 = centre_e - (length_m / 2 * s + depth_m / 2 * c)
+    N0 = centre_n - (length_m / 2 * c - depth_m / 2 * s)
+    return np.array([[s, c, E0], [c, -s, N0], [0, 0, 1.0]])
+
+
 def make_plan(seed: int = 0, photo: bool = True, length_m: float | None = None,
               depth_m: float | None = None, building_azimuth_deg: float | None = None,
               easting: float = 513000.0, northing: float = 5402000.0,
-              render: RenderConfig | None = None, photo_cfg: PhotoConfig | None = None) -> SimulatedPlan:
+              render: RenderConfig | None = None, photo_cfg: PhotoConfig | None = None,
+              floor: Floor | None = None, floor_name: str | None = None,
+              yah_tip_m: tuple[float, float] | None = None,
+              centre_offset_m: tuple[float, float] | None = None, stream: int = 0) -> SimulatedPlan:
     """Generate, render and (``photo``) photograph a floor; deterministic per ``seed``.
 
     length_m, depth_m : floor size (default random 40..80 m x 12..22 m); building_azimuth_deg :
     clockwise from grid north (default random 0..360); easting, northing : EPSG:25832 position
     near which the building centre is put (within 200 m, from the seed).
+
+    For several plans of one building (:mod:`indoormap.sim.session`): ``floor`` a prebuilt
+    floor to draw (its size replaces ``length_m``, ``depth_m``; it must have been generated with
+    the wall thicknesses of its scale, :func:`~indoormap.sim.plan_render.wall_thicknesses`);
+    ``floor_name`` the title block's floor line (default "1st floor"); ``yah_tip_m`` the "you
+    are here" tip in plan metres; ``centre_offset_m`` (dE, dN) of the building centre from
+    (easting, northing) instead of the random one; ``stream`` > 0 draws the rendering and the
+    photo from another stream of the seed. The defaults give the plan of the seed unchanged.
     """
     render = render or RenderConfig()
     photo_cfg = photo_cfg or PhotoConfig()
     _check(seed, length_m, depth_m, building_azimuth_deg, easting, northing, render.px_per_mm,
            (photo_cfg.width, photo_cfg.height))
-    rng = np.random.default_rng([int(seed), 23601])
+    rng = np.random.default_rng([int(seed), 23601] + ([int(stream)] if stream else []))
+    if floor is not None:
+        length_m, depth_m = floor.length_m, floor.depth_m
     L = float(rng.uniform(40.0, 80.0)) if length_m is None else float(length_m)
     D = float(rng.uniform(12.0, 22.0)) if depth_m is None else float(depth_m)
     az = float(rng.uniform(0.0, 360.0)) if building_azimuth_deg is None else float(building_azimuth_deg) % 360.0
     dE, dN = rng.uniform(-200.0, 200.0, 2)
+    if centre_offset_m is not None:
+        dE, dN = (float(v) for v in centre_offset_m)
     try:
         scale = choose_scale(round(L, 1), round(D, 1), render)
     except ValueError as e:
         raise InputError(str(e)) from None
     t_ext, t_int = wall_thicknesses(scale, render)
-    floor = generate_floor(rng, t_ext, t_int, L, D)
-    r = render_plan(floor, scale, rng, render)
+    if floor is None:
+        floor = generate_floor(rng, t_ext, t_int, L, D)
+    else:
+        t_ext, t_int = floor.t_ext_m, floor.t_int_m
+    extra = {} if floor_name is None else {"floor_name": floor_name}
+    r = render_plan(floor, scale, rng, render, yah_tip_m=yah_tip_m, **extra)
     # pixel -> plan frame (m) -> CRS
     k, (ox, oy) = r.px_per_m, r.origin_px
-    s, c = math.sin(math.radians(az)), math.cos(math.radians(az))
-    E0 = easting + dE - (floor.length_m / 2 * s + floor.depth_m / 2 * c)
-    N0 = northing + dN - (floor.length_m / 2 * c - floor.depth_m / 2 * s)
-    plan_to_crs = np.array([[s, c, E0], [c, -s, N0], [0, 0, 1.0]])
+    plan_to_crs = plan_to_crs_matrix(floor.length_m, floor.depth_m, az, easting + dE, northing + dN)
     px_to_plan = np.array([[1 / k, 0, -ox / k], [0, 1 / k, -oy / k], [0, 0, 1.0]])
     sheet_to_crs = plan_to_crs @ px_to_plan
     corners_m = np.asarray(floor.outline.exterior.coords)[:-1]
@@ -184,26 +210,7 @@ def simulate_plan(out_dir: str | Path, seed: int = 0, photo: bool = True, length
     if not ok:
         raise RuntimeError("image encoding failed")
     h, w = sim.image.shape[:2]
-    truth = {"type": "FeatureCollection", "frame": "image_pixels", "image": name, "width": w, "height": h,
-             "image_size_px": [w, h],
-             "pixel_convention": "the centre of the top-left pixel is (0, 0); x right, y down",
-             "features": sim.features}
-    cx, cy = _outline_centre(sim.features)
-    mpp = 1.0 / (sim.meta["sheet_px_per_m"] * local_scale(sim.sheet_to_image, _inv_pt(sim.sheet_to_image, (cx, cy))))
-    corners = [f for f in sim.features if f["properties"]["kind"] == "outline"][0]["geometry"]["coordinates"][0][:-1]
-    georef = {
-        "crs": "EPSG:25832",
-        "model": "homography" if photo else "similarity",
-        "pixel_to_crs": sim.pixel_to_crs / sim.pixel_to_crs[2, 2],
-        "crs_to_pixel": np.linalg.inv(sim.pixel_to_crs) / np.linalg.inv(sim.pixel_to_crs)[2, 2],
-        "metres_per_pixel": mpp,
-        "metres_per_pixel_note": "exact for a clean sheet; for a photo, at the building centre",
-        "scale_denominator": sim.meta["scale_denominator"],
-        "building_azimuth_deg": sim.meta["building_azimuth_deg"],
-        "sheet_to_image": sim.sheet_to_image,
-        "control_points": [{"px": p[0], "py": p[1], "x": q[0], "y": q[1]}
-                           for p, q in zip(corners, apply_h(sim.pixel_to_crs, corners).tolist())],
-    }
+    truth, georef = plan_truth_docs(sim, name)
     elapsed = time.perf_counter() - t0
     kinds: dict[str, int] = {}
     for f in sim.features:
@@ -234,6 +241,34 @@ def simulate_plan(out_dir: str | Path, seed: int = 0, photo: bool = True, length
         write_summary(tmp, body, config, inputs=[])
     log.info("wrote %s in %.2f s", out_dir, elapsed)
     return body
+
+
+def plan_truth_docs(sim: SimulatedPlan, name: str) -> tuple[dict, dict]:
+    """The truth documents of a simulated plan whose image file is ``name``:
+    (``plan_pixels.geojson`` FeatureCollection, ``georef.json``) as :func:`simulate_plan` writes them."""
+    photo = bool(sim.meta["photo"])
+    h, w = sim.image.shape[:2]
+    truth = {"type": "FeatureCollection", "frame": "image_pixels", "image": name, "width": w, "height": h,
+             "image_size_px": [w, h],
+             "pixel_convention": "the centre of the top-left pixel is (0, 0); x right, y down",
+             "features": sim.features}
+    cx, cy = _outline_centre(sim.features)
+    mpp = 1.0 / (sim.meta["sheet_px_per_m"] * local_scale(sim.sheet_to_image, _inv_pt(sim.sheet_to_image, (cx, cy))))
+    corners = [f for f in sim.features if f["properties"]["kind"] == "outline"][0]["geometry"]["coordinates"][0][:-1]
+    georef = {
+        "crs": "EPSG:25832",
+        "model": "homography" if photo else "similarity",
+        "pixel_to_crs": sim.pixel_to_crs / sim.pixel_to_crs[2, 2],
+        "crs_to_pixel": np.linalg.inv(sim.pixel_to_crs) / np.linalg.inv(sim.pixel_to_crs)[2, 2],
+        "metres_per_pixel": mpp,
+        "metres_per_pixel_note": "exact for a clean sheet; for a photo, at the building centre",
+        "scale_denominator": sim.meta["scale_denominator"],
+        "building_azimuth_deg": sim.meta["building_azimuth_deg"],
+        "sheet_to_image": sim.sheet_to_image,
+        "control_points": [{"px": p[0], "py": p[1], "x": q[0], "y": q[1]}
+                           for p, q in zip(corners, apply_h(sim.pixel_to_crs, corners).tolist())],
+    }
+    return truth, georef
 
 
 def _inv_pt(Hm, xy):

@@ -325,8 +325,12 @@ def _door_swing(d, k, ox, oy) -> tuple[list[LineString], Polygon]:
 
 
 def render_plan(floor: Floor, scale_den: int, rng: np.random.Generator, cfg: RenderConfig,
-                title: str = "Building A", floor_name: str = "1st floor") -> Rendered:
-    """Draw the evacuation plan of ``floor`` at 1:``scale_den``; return image and truth."""
+                title: str = "Building A", floor_name: str = "1st floor",
+                yah_tip_m: tuple[float, float] | None = None) -> Rendered:
+    """Draw the evacuation plan of ``floor`` at 1:``scale_den``; return image and truth.
+
+    yah_tip_m : where the tip of the "you are here" leader goes, plan frame metres (default: a
+    random point on the corridor's centre-line in the middle 40 % of the floor)."""
     mm = cfg.px_per_mm
     W, H = int(round(420 * mm)), int(round(297 * mm))
     img = np.full((H, W, 3), 255, np.uint8)
@@ -412,6 +416,8 @@ def render_plan(floor: Floor, scale_den: int, rng: np.random.Generator, cfg: Ren
     xl, xr = ox + floor.t_ext_m * k, ox + bw - floor.t_ext_m * k
     # you-are-here: a tip in the corridor, its box outside the building above or below
     tip = (float(rng.uniform(xl + 0.3 * (xr - xl), xl + 0.7 * (xr - xl))), yc)
+    if yah_tip_m is not None:  # the draw above is kept, so the other draws stay the same
+        tip = (float(yah_tip_m[0]) * k + ox, float(yah_tip_m[1]) * k + oy)
     r_tip = 1.2 * mm
     fill_geom(inside, Point(tip).buffer(r_tip + 2.5 * mm), 0, aa=False)
     above = oy - ay0 > ay1 - (oy + bh)

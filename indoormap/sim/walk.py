@@ -225,8 +225,13 @@ def _check_args(seed, rate_hz, speed_mps, length_m, floors, floor_height_m, buil
 def simulate(seed: int = 0, rate_hz: float = 200.0, speed_mps: float = 1.3, length_m: float = 300.0,
              sensor: str | SensorModel = "mpu9250", floors: int = 2, floor_height_m: float = 3.0,
              building_azimuth_deg: float | None = None, mounting: str | Mounting = "z-up",
-             geometry: FootGeometry | None = None, gait: GaitParams | None = None) -> SimulatedWalk:
+             geometry: FootGeometry | None = None, gait: GaitParams | None = None,
+             route: Route | None = None) -> SimulatedWalk:
     """Simulate a walk in memory (no files). Same arguments as :func:`simulate_walk`.
+
+    route : a prebuilt :class:`~indoormap.sim.building.Route` to walk instead of generating one
+        (``length_m``, ``floors``, ``building_azimuth_deg`` are then not used for the route, and
+        the floor indices use ``route.floor_height_m``).
 
     Deterministic for a seed: the route, the gait, the mounting tilt and the sensor errors come
     from independent streams of ``np.random.SeedSequence(seed)``, so changing the sensor or the
@@ -252,7 +257,11 @@ def simulate(seed: int = 0, rate_hz: float = 200.0, speed_mps: float = 1.3, leng
                      building_azimuth_deg=(None if building_azimuth_deg is None
                                            else float(building_azimuth_deg)),
                      stride_m=stride)
-    route = generate_route(rp, r_route)
+    if route is None:
+        route = generate_route(rp, r_route)
+    else:
+        floor_height_m = route.floor_height_m
+        floors = int(np.max(route.floor)) + 1 if route.n else 1
     if floors == 1:
         warnings.append("one floor: the walk has no stair flights")
     motion = plan_motion(route.heel, route.yaw, route.pause_s, gait, r_gait, geometry)

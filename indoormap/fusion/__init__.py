@@ -1,0 +1,1 @@
+"""The fused pipeline: the foot track matched to the plan, clouds fitted to the model."""

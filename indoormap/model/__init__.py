@@ -1,0 +1,1 @@
+"""The indoor model and the records the fused pipeline hands to the exporters."""
