@@ -111,6 +111,43 @@ def wall_figures(model, truth_model) -> dict:
             "wall_p95_m": float(np.percentile(d, 95)), "wall_points": int(len(d))}
 
 
+def in_our_frame(truth_model, model):
+    """The true model moved into our local frame (origins differ by the georeferencing error)."""
+    from dataclasses import replace
+
+    from shapely.affinity import translate
+
+    dx, dy = -shift_of(model, truth_model)
+
+    def mv(g):
+        return None if g is None else translate(g, dx, dy)
+
+    floors = tuple(replace(f, walls=tuple(replace(w, line=mv(w.line)) for w in f.walls),
+                           doors=tuple(replace(d, line=mv(d.line)) for d in f.doors),
+                           rooms=tuple(replace(r, polygon=mv(r.polygon)) for r in f.rooms),
+                           symbols=tuple(replace(y, point=mv(y.point)) for y in f.symbols),
+                           outline=mv(f.outline), you_are_here=mv(f.you_are_here)) for f in truth_model.floors)
+    return replace(truth_model, origin=model.origin, floors=floors)
+
+
+def oracle_clouds(res, tm, d: Path, session, cfg) -> list[dict]:
+    """The captures fitted to the TRUE model (same first guesses): what the fit achieves when the
+    model is right, apart from the plan's errors."""
+    from indoormap.fusion.pipeline import _place_capture
+
+    truth_here = in_our_frame(tm, res.model)
+    axis = math.radians(90.0 - json.loads((d / "truth" / "session.json").read_text())["building_azimuth_deg"])
+    out = []
+    for spec in session.rgbd:
+        cap = _place_capture(spec.name, res_out(res) / "cloud" / spec.name, spec, truth_here, res.steps, axis, cfg)
+        out.append(cloud_figures(cap, d, shift_of(res.model, tm)))
+    return out
+
+
+def res_out(res) -> Path:
+    return Path(res.figures["out"])
+
+
 def one(seed: int, cache: Path) -> dict:
     from indoormap.config import Config
     from indoormap.fusion.mapmatch import wall_crossings
@@ -123,7 +160,8 @@ def one(seed: int, cache: Path) -> dict:
     tm = true_model(truth)
     out = cache / f"run{seed}"
     t0 = time.perf_counter()
-    rep = run(read_session(d), Config(), out, overwrite=True, rerun=True)
+    session = read_session(d)
+    rep = run(session, Config(), out, overwrite=True, rerun=True)
     row = {"seed": seed, "seconds": round(time.perf_counter() - t0, 1), "failures": rep.failures}
     res = rep.result
     if res is None or res.steps is None:
@@ -133,6 +171,8 @@ def one(seed: int, cache: Path) -> dict:
     xy = res.steps.xyz[:, :2] + sh
     row["true_wall_crossings"] = int(len(wall_crossings(xy, res.steps.floor, tm)))
     row["clouds"] = [cloud_figures(c, d, sh) for c in res.captures]
+    res.figures["out"] = str(out)
+    row["clouds_true_model"] = oracle_clouds(res, tm, d, session, Config())
     row.update(wall_figures(res.model, tm))
     row["origin_error_m"] = float(np.hypot(*(np.asarray(res.model.origin[:2]) - np.asarray(tm.origin[:2]))))
     return row
@@ -158,6 +198,8 @@ def main(argv=None) -> int:
               f"strides through true walls {r['true_wall_crossings']}; clouds {cl}; walls median "
               f"{r['wall_median_m']:.3f} / RMS {r['wall_rms_m']:.3f} / p95 {r['wall_p95_m']:.3f} m; "
               f"{r['seconds']:.0f} s; failures {len(r['failures'])}")
+        print("   clouds fitted to the true model instead: " + ", ".join(
+            f"{c['name']} {c['rms_m'] * 100:.1f} cm" for c in r["clouds_true_model"]))
     ok = [r for r in rows if "matched_rms_m" in r]
     if ok:
         m = np.array([r["matched_rms_m"] for r in ok])
@@ -168,6 +210,8 @@ def main(argv=None) -> int:
               f"{sum(r['floor_wrong'] for r in ok)}; true-wall crossings {sum(r['true_wall_crossings'] for r in ok)}; "
               f"clouds RMS median {np.nanmedian(c) * 100:.1f} max {np.nanmax(c) * 100:.1f} cm (target 5); "
               f"walls RMS max {w.max():.3f} m (target 0.15)")
+        o = np.array([c["rms_m"] for r in ok for c in r["clouds_true_model"]] or [np.nan])
+        print(f"clouds fitted to the true model: RMS median {np.nanmedian(o) * 100:.1f} max {np.nanmax(o) * 100:.1f} cm")
     if a.json:
         a.json.write_text(json.dumps(rows, indent=2, default=float))
     return 0

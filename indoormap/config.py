@@ -594,6 +594,7 @@ class AlignConfig:
     iterations: tuple[int, ...] = (40, 30, 30)  # per level
     offsets_m: float = 0.4  # the first guess is also tried this far off in x and y ...
     good_coarse_fitness: float = 0.85  # ... unless a heading from the first guess fits this well
+    tie_fitness: float = 0.03  # coarse fits this close to the best are ties: the walking direction decides
     min_fitness: float = 0.6  # share of cloud points within the finest distance of a face
     max_rmse_m: float = 0.05  # RMSE of those points (Kinect v1 noise alone gives ~4 cm at 3-4 m:
     #                          measured 3.9-4.3 cm at the true pose against the true model)

@@ -29,7 +29,7 @@ def test_help_lists_commands_and_examples(capsys):
 def test_imu_help_has_examples(capsys):
     assert main(["imu", "--help"]) == 0
     out = capsys.readouterr().out
-    assert "--building-azimuth" in out and "indoormap imu samples/walk/imu.csv" in out
+    assert "--building-azimuth" in out and "indoormap imu samples/session/imu.csv" in out
 
 
 def test_version(capsys):

@@ -58,7 +58,7 @@ def imu_command(
 
     Examples:
 
-      indoormap imu samples/walk/imu.csv -o out/walk
+      indoormap imu samples/session/imu.csv -o out/walk
 
       indoormap imu loop.txt --format openshoe --loop --building-azimuth 23.5 -o out/loop
 

@@ -19,7 +19,9 @@ app = typer.Typer(
     help=(
         "Indoor maps from a foot-mounted IMU, photographed evacuation plans and RGB-D frames.\n\n"
         "Examples:\n\n"
-        "  indoormap imu samples/walk/imu.csv -o out/walk\n\n"
+        "  indoormap demo\n\n"
+        "  indoormap run SESSION -o OUT\n\n"
+        "  indoormap imu samples/session/imu.csv -o out/walk\n\n"
         "  indoormap plan plan.jpg --footprint fp.geojson --crs EPSG:25832 -o out/plan\n\n"
         "  indoormap cloud rgbd_room --camera tum-fr1 --loop -o out/room\n\n"
         "  indoormap simulate walk -o sim/walk1 --seed 1\n\n"

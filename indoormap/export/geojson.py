@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
 from pathlib import Path
 from typing import Callable, Iterable
 
@@ -87,19 +85,10 @@ def _bbox(features: list[dict]) -> list[float] | None:
 
 
 def _dump_atomic(path: Path, doc: dict) -> None:
-    from ..output import jsonable, make_ordinary
+    from ..output import atomic_path, jsonable
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name, suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps(jsonable(doc), allow_nan=False) + "\n")
-        make_ordinary(tmp)  # mkstemp makes 0600; the file gets the mode open() would give it
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(jsonable(doc), allow_nan=False) + "\n", encoding="utf-8")
 
 
 def write_geojson(path, features: Iterable[dict], crs, name: str | None = None, precision: int = 9) -> dict:

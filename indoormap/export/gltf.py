@@ -22,8 +22,6 @@ The file is written under a temporary name in the same folder and renamed when c
 from __future__ import annotations
 
 import logging
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,7 +32,7 @@ from shapely.geometry.polygon import orient
 
 from ..errors import InputError
 from ..model.results import SessionResult
-from ..output import make_ordinary
+from ..output import atomic_path
 
 log = logging.getLogger(__name__)
 
@@ -265,15 +263,7 @@ def write_glb(path, result: SessionResult, cfg: GltfConfig = GltfConfig()) -> Pa
     gl.set_binary_blob(bytes(b.blob))
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name, suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(b"".join(gl.save_to_bytes()))
-        make_ordinary(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(b"".join(gl.save_to_bytes()))
     log.info("glb: %d floors, %d clouds, %d vertices -> %s", len(m.floors), len(result.captures), n_vertices, path)
     return path

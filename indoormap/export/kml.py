@@ -24,8 +24,6 @@ temporary name in the same folder and renamed when complete.
 from __future__ import annotations
 
 import logging
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,7 +33,7 @@ from shapely.geometry.polygon import orient
 from ..errors import InputError
 from ..geo import transform_points
 from ..model.results import SessionResult
-from ..output import make_ordinary
+from ..output import atomic_path
 from .vector import floor_at_height, track_floors
 
 log = logging.getLogger(__name__)
@@ -197,17 +195,8 @@ def write_kmz(path, result: SessionResult, cfg: KmlConfig = KmlConfig()) -> Path
             pt.altitudemode = mode
             pt.style = st_cap_bad if c.flagged else st_cap
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name, suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        kml.savekmz(tmp, format=False)
-        make_ordinary(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        kml.savekmz(str(tmp), format=False)
     log.info("kmz: %d floors, %d room polygons -> %s", len(m.floors), n_poly, path)
     return path
 

@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +24,7 @@ import numpy as np
 from ..errors import InputError
 from ..geo import check_crs
 from ..model.results import SessionResult
-from ..output import make_ordinary
+from ..output import atomic_path
 
 log = logging.getLogger(__name__)
 
@@ -95,18 +93,10 @@ def write_laz(path, points, colors, crs, origin, classification=None, point_sour
     if gps_time is not None:
         las.gps_time = np.broadcast_to(np.asarray(gps_time, dtype=np.float64), (n,))
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name, suffix=".tmp", dir=path.parent)
     compress = path.suffix.lower() != ".las"
-    try:
-        with os.fdopen(fd, "wb") as fh:  # a stream: laspy would read the compression off a name
-            las.write(fh, do_compress=compress, laz_backend=laspy.LazBackend.Lazrs if compress else None)
-        make_ordinary(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:  # a stream: laspy would read the
+        las.write(fh, do_compress=compress,  # compression off a file name
+                  laz_backend=laspy.LazBackend.Lazrs if compress else None)
     log.info("laz: %d points -> %s", n, path)
     return path
 

@@ -41,8 +41,6 @@ import functools
 import html
 import logging
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -911,20 +909,11 @@ def write_report(path, result: SessionResult, title: str | None = None, date=Non
                  cfg: ReportConfig | None = None) -> Path:
     """Write ``report.html`` (see the module docstring; arguments as :func:`render_report`)
     atomically; returns the path."""
-    from ..output import make_ordinary
+    from ..output import atomic_path
 
     path = Path(path)
     text = render_report(result, title=title, date=date, cfg=cfg)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name, suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        make_ordinary(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     log.info("report written: %s (%.0f kB)", path, len(text) / 1024.0)
     return path

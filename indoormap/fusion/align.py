@@ -216,7 +216,10 @@ def align_capture(points: np.ndarray, model: IndoorModel, level: int, foot_xy, w
     coarse_from([(dev, R, 0.0, 0.0) for dev, R in cands])
     if max(s[0] for s in starts) < cfg.good_coarse_fitness:
         coarse_from([(dev, R, dx, dy) for dev, R in cands for dx, dy in shifts[1:]])
-    starts.sort(key=lambda s: (round(s[0], 2), s[1]), reverse=True)
+    # the best coarse fit; among fits about as good (a symmetric room fits a half turn as well),
+    # the heading closest to the walking direction
+    best_fit = max(s[0] for s in starts)
+    starts.sort(key=lambda s: (s[0] < best_fit - cfg.tie_fitness, s[2], -s[0]))
     fig["candidates"] = [{"fitness_coarse": round(s[0], 3), "heading_offset_deg": round(math.degrees(s[2]), 1)}
                          for s in starts[:4]]
     T = run(starts[0][3], levels[1:]) if len(levels) > 1 else starts[0][3]

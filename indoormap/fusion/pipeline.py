@@ -50,7 +50,7 @@ from .. import __version__
 from ..config import Config, to_dict
 from ..errors import IndoorMapError, InputError, OutputExistsError
 from ..model.results import Capture, MatchedSteps, PlanSheet, SessionResult, Track
-from ..output import file_sha256, jsonable, make_ordinary, output_folder
+from ..output import atomic_path, file_sha256, jsonable, output_folder
 from .model import PlanStage, build_model, principal_azimuth_deg
 from .session import Session, apply_config, check_capture_times
 
@@ -127,16 +127,8 @@ def _stamp(folder: Path, name: str, key: str) -> None:
 
 
 def _write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name, suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        make_ordinary(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
 
 
 class _Runner:
@@ -382,13 +374,16 @@ def _match(model, imu_folder: Path, cfg: Config, start_level: int, warnings: lis
 
 
 def _write_matched_tum(path: Path, track: Track, imu_poses: np.ndarray, rotation: float) -> None:
-    from ..cloud.se3 import write_tum
+    """The matched foot track as ``indoormap imu`` writes its own (ENU, body-to-world, the
+    input stamps with 9 decimals): the IMU attitude turned by the matched rotation."""
+    from ..cloud.se3 import to_tum_row
+    from ..imu.outputs import write_trajectory_tum
 
     Rz = np.eye(4)
     Rz[:2, :2] = _rot2(rotation)
-    P = np.einsum("ij,njk->nik", Rz, imu_poses)
-    P[:, :3, 3] = track.xyz
-    write_tum(path, track.t, P, comment="foot sensor in the model's local frame (ENU, origin in summary.json)")
+    q = to_tum_row(np.einsum("ij,njk->nik", Rz, imu_poses))[:, 3:]  # qx qy qz qw
+    write_trajectory_tum(path, track.t, track.xyz, np.column_stack([q[:, 3], q[:, :3]]),
+                         comment="map-matched, in the model's local frame (origin in summary.json)")
 
 
 # ------------------------------------------------------------------------------ run

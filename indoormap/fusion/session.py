@@ -103,7 +103,11 @@ class Session:
         out = [self.toml, self.imu_file]
         out += [p for p in (self.footprint, self.control_points) if p is not None]
         for p in self.plans:
-            out += [x for x in (p.file, p.control_points) if x is not None]
+            out += [x for x in (p.file, p.control_points, p.templates) if x is not None]
+        for c in self.rgbd:  # a folder is hashed over its files
+            out.append(c.folder)
+            if Path(c.camera).is_file() and not Path(c.camera).resolve().is_relative_to(c.folder.resolve()):
+                out.append(Path(c.camera))
         return out
 
 

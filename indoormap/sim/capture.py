@@ -64,7 +64,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.polygon import orient
@@ -72,7 +71,7 @@ from shapely.geometry.polygon import orient
 from ..cloud.camera import KINECT_V1_SIGMA_D, Camera, camera_preset
 from ..errors import InputError, OutputExistsError
 from . import rgbd
-from .rgbd import (COLOR_FROM_DEPTH_T, DEPTH_SCALE, DISPARITY_C0, DISPARITY_C1, PROJECTOR_X_M,
+from .rgbd import (COLOR_FROM_DEPTH_T, DISPARITY_C0, DISPARITY_C1, PROJECTOR_X_M,
                    TEXTURES, Box, RoomScene, cast, kinect_depth, make_room_scene)
 
 log = logging.getLogger(__name__)
@@ -545,18 +544,9 @@ def write_capture(out_dir, capture: RenderedCapture) -> None:
         rgb_lines = ["# color images", head, "# timestamp filename"]
         depth_lines = ["# depth maps", head, "# timestamp filename"]
         for t, rgb, depth in zip(capture.stamps, capture.color, capture.depth):
-            name_c, name_d = f"rgb/{t:.6f}.png", f"depth/{t:.6f}.png"
-            ok1, buf1 = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
-                                     [cv2.IMWRITE_PNG_COMPRESSION, 1])
-            d16 = np.clip(np.rint(np.asarray(depth, np.float64) * DEPTH_SCALE), 0,
-                          65535).astype(np.uint16)
-            ok2, buf2 = cv2.imencode(".png", d16, [cv2.IMWRITE_PNG_COMPRESSION, 1])
-            if not (ok1 and ok2):
-                raise RuntimeError("PNG encoding failed")
-            (tmp / name_c).write_bytes(buf1.tobytes())
-            (tmp / name_d).write_bytes(buf2.tobytes())
-            rgb_lines.append(f"{t:.6f} {name_c}")
-            depth_lines.append(f"{t:.6f} {name_d}")
+            line_c, line_d = rgbd.write_frame_pair(tmp, t, t, rgb, depth)
+            rgb_lines.append(line_c)
+            depth_lines.append(line_d)
         (tmp / "rgb.txt").write_text("\n".join(rgb_lines) + "\n", encoding="utf-8")
         (tmp / "depth.txt").write_text("\n".join(depth_lines) + "\n", encoding="utf-8")
         _dump(tmp / "camera.json", rgbd._camera_json(capture.camera), jsonable)

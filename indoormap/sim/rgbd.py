@@ -1437,6 +1437,22 @@ def make_sequence(seed: int = 0, texture: str = "rich", frames: int | None = Non
                          depth_poses, T_cd, bool(registered), idx, loop, seed, opts)
 
 
+def write_frame_pair(folder: Path, t_rgb: float, t_depth: float, rgb: np.ndarray,
+                     depth: np.ndarray) -> tuple[str, str]:
+    """Write one frame in TUM layout into ``folder`` (which has ``rgb/`` and ``depth/``):
+    ``rgb/<t>.png`` (RGB given, written as PNG) and ``depth/<t>.png`` (metres x DEPTH_SCALE,
+    uint16, 0 = missing); returns the ``rgb.txt`` and ``depth.txt`` lines."""
+    name_c, name_d = f"rgb/{t_rgb:.6f}.png", f"depth/{t_depth:.6f}.png"
+    ok1, buf1 = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    d16 = np.clip(np.rint(np.asarray(depth, np.float64) * DEPTH_SCALE), 0, 65535).astype(np.uint16)
+    ok2, buf2 = cv2.imencode(".png", d16, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not (ok1 and ok2):
+        raise RuntimeError("PNG encoding failed")
+    (folder / name_c).write_bytes(buf1.tobytes())
+    (folder / name_d).write_bytes(buf2.tobytes())
+    return f"{t_rgb:.6f} {name_c}", f"{t_depth:.6f} {name_d}"
+
+
 def _tum_line(t: float, T: np.ndarray) -> str:
     from scipy.spatial.transform import Rotation
 
@@ -1488,18 +1504,9 @@ def simulate_rgbd(out_dir: str | Path, seed: int = 0, texture: str = "rich",
             rgb, depth = sim.frame(i)
             render_s += time.perf_counter() - t1
             valid.append(float(np.count_nonzero(depth)) / depth.size)
-            name_c = f"rgb/{sim.stamps[i]:.6f}.png"
-            name_d = f"depth/{sim.depth_stamps[i]:.6f}.png"
-            ok1, buf1 = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
-                                     [cv2.IMWRITE_PNG_COMPRESSION, 1])
-            d16 = np.clip(np.rint(depth.astype(np.float64) * DEPTH_SCALE), 0, 65535).astype(np.uint16)
-            ok2, buf2 = cv2.imencode(".png", d16, [cv2.IMWRITE_PNG_COMPRESSION, 1])
-            if not (ok1 and ok2):
-                raise RuntimeError("PNG encoding failed")
-            (tmp / name_c).write_bytes(buf1.tobytes())
-            (tmp / name_d).write_bytes(buf2.tobytes())
-            rgb_lines.append(f"{sim.stamps[i]:.6f} {name_c}")
-            depth_lines.append(f"{sim.depth_stamps[i]:.6f} {name_d}")
+            line_c, line_d = write_frame_pair(tmp, sim.stamps[i], sim.depth_stamps[i], rgb, depth)
+            rgb_lines.append(line_c)
+            depth_lines.append(line_d)
             if progress is not None and (i % 30 == 0 or i == n - 1):
                 progress(f"frame {i + 1}/{n}")
         (tmp / "rgb.txt").write_text("\n".join(rgb_lines) + "\n", encoding="utf-8")
