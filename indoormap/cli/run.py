@@ -55,7 +55,8 @@ def run_command(
     the model, and the exports.
 
     OUT gets the stage folders (plan/floor_<L>/, imu/, cloud/<name>/) and model.geojson,
-    model.gpkg, model.kmz, model.glb, cloud.laz, track_matched.tum, report.html, summary.json.
+    model.gpkg, model.kmz, model.glb, cloud.laz, track_matched.tum, steps_matched.csv, report.html,
+    summary.json.
     Exit code 3 when a part failed (named in summary.json); the rest is still written.
 
     Examples:

@@ -59,7 +59,7 @@ log = logging.getLogger(__name__)
 SUMMARY = "summary.json"
 #: the fused outputs at the top of OUT
 OUTPUTS = ("model.geojson", "model.gpkg", "model.kmz", "model.glb", "cloud.laz", "track_matched.tum",
-           "report.html")
+           "steps_matched.csv", "report.html")
 
 
 @dataclass
@@ -373,6 +373,23 @@ def _match(model, imu_folder: Path, cfg: Config, start_level: int, warnings: lis
     return res, raw, track, poses
 
 
+def write_matched_steps(path: Path, s: MatchedSteps) -> None:
+    """``steps_matched.csv``: the columns of ``steps.csv`` for the matched footfalls (local
+    frame, absolute floor level), then ``room``, ``spread`` (m) and the raw ``raw_x``, ``raw_y``."""
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["step", "t_start", "t_end", "x", "y", "z", "heading", "stride", "floor", "stair", "room",
+                "spread", "raw_x", "raw_y"])
+    for i in range(s.n):
+        h = "nan" if not np.isfinite(s.heading[i]) else f"{s.heading[i]:.5f}"
+        w.writerow([i, f"{s.t_start[i]:.6f}", f"{s.t_end[i]:.6f}", f"{s.xyz[i, 0]:.4f}", f"{s.xyz[i, 1]:.4f}",
+                    f"{s.xyz[i, 2]:.4f}", h, f"{s.stride[i]:.4f}", int(s.floor[i]), int(bool(s.stair[i])),
+                    s.room[i] or "", f"{s.spread[i]:.3f}", f"{s.xyz_raw[i, 0]:.4f}", f"{s.xyz_raw[i, 1]:.4f}"])
+    _write_text(path, buf.getvalue())
+
+
 def _write_matched_tum(path: Path, track: Track, imu_poses: np.ndarray, rotation: float) -> None:
     """The matched foot track as ``indoormap imu`` writes its own (ENU, body-to-world, the
     input stamps with 9 decimals): the IMU attitude turned by the matched rotation."""
@@ -518,6 +535,8 @@ def _exports(r: _Runner, out: Path, result: SessionResult | None, track, imu_pos
             ("model.glb", lambda: gltf.write_glb(out / "model.glb", result))]
     if result.captures:
         jobs.append(("cloud.laz", lambda: las.write_session_laz(out / "cloud.laz", result)))
+    if result.steps is not None:
+        jobs.append(("steps_matched.csv", lambda: write_matched_steps(out / "steps_matched.csv", result.steps)))
     if track is not None:
         jobs.append(("track_matched.tum", lambda: _write_matched_tum(out / "track_matched.tum", track, imu_poses,
                                                                       match.rotation_rad)))

@@ -351,3 +351,24 @@ def test_floor_change_outside_a_stair_kills():
     assert ok.recoveries == 0 and not ok.warnings
     assert bad.recoveries == 1 and bad.candidates[0]["deaths"] >= 500
     assert any("died" in w for w in bad.warnings)
+
+
+def test_floors_without_stair_spaces_accept_floor_changes_with_a_warning():
+    """A plan that shows no stairwell cannot constrain where the floor changes: the change is
+    accepted anywhere on that floor, and the result says so."""
+    import dataclasses
+
+    model, fl = two_storey(1)
+    rng = np.random.default_rng(10)
+    xy, z, level, st = true_walk(fl, rng)
+    t0, t1, xyz, floor, _e = imu_version(xy, z, rng)
+    bare = dataclasses.replace(model, floors=tuple(
+        dataclasses.replace(f, rooms=tuple(dataclasses.replace(r, space="room") if r.space == "stair" else r
+                                           for r in f.rooms)) for f in model.floors))
+    assert not any(f.stairs for f in bare.floors)
+    res = match_track(t0, t1, xyz, floor, st, bare, xy[0], 0, CANDIDATES, MatchConfig(particles=600),
+                      rng=np.random.default_rng(5))
+    assert any("no stair space on floor(s) 0, 1" in w for w in res.warnings)
+    assert res.recoveries == 0 and res.crossings == 0
+    assert np.array_equal(res.steps.floor, level)
+    assert _rms(res.steps.xyz, xy) < 0.4

@@ -34,8 +34,9 @@ from indoormap.fusion.session import read_session
 
 SAMPLE = Path(__file__).resolve().parents[2] / "samples" / "session"
 EXPORT_TESTS = Path(__file__).resolve().parents[1] / "export"
-OUTPUTS = ("model.geojson", "model.gpkg", "model.kmz", "model.glb", "cloud.laz", "track_matched.tum",
-           "report.html", "summary.json")
+# the contract's outputs, plus steps_matched.csv, in the order the run writes them
+OUTPUTS = ("model.geojson", "model.gpkg", "model.kmz", "model.glb", "cloud.laz", "steps_matched.csv",
+           "track_matched.tum", "report.html", "summary.json")
 CAPTURES = ("room_104_kitchen", "room_253_server", "room_103_server")
 STAGE_FOLDERS = {"imu": "imu", "plan floor 0": "plan/floor_0", "plan floor 1": "plan/floor_1",
                  **{f"cloud {c}": f"cloud/{c}" for c in CAPTURES}}
@@ -381,6 +382,19 @@ def test_track_matched_tum(sample_run):
     assert np.isfinite(poses).all()
     R = poses[:, :3, :3]
     np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-5)
+
+
+def test_steps_matched_csv(sample_run):
+    import csv
+
+    rep, out, _ = sample_run
+    rows = list(csv.DictReader((out / "steps_matched.csv").open()))
+    s = rep.result.steps
+    assert list(rows[0])[:10] == "step,t_start,t_end,x,y,z,heading,stride,floor,stair".split(",")
+    assert len(rows) == s.n and {int(r["floor"]) for r in rows} == {0, 1}
+    np.testing.assert_allclose([float(r["x"]) for r in rows], s.xyz[:, 0], atol=1e-4)
+    assert [r["room"] for r in rows] == [str(x or "") for x in s.room]
+    assert (out / "track_matched.tum").read_text().splitlines()[0].startswith("# t tx ty tz qx qy qz qw (ENU")
 
 
 def test_glb_passes_the_khronos_validator(sample_run):

@@ -201,3 +201,18 @@ def test_cli(tmp_path):
     assert cli.main(["simulate", "session", "-o", str(tmp_path / "bad"), "--photo-size", "big"]) == 2
     assert cli.main(["simulate", "session", "-o", str(tmp_path / "bad"), "--captures", "9"]) == 2
     assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.parametrize("n", [14, 18, 21, 22])
+def test_no_footfall_on_the_half_storey_riser(n):
+    """The dog-leg's first flight is chosen so that the instrumented foot (two risers a stride)
+    never stands on riser n/2, where floor(z / H + 1/2) would be a coin flip. (With n/2 even,
+    e.g. 16 or 20 risers, the descent from the top passes riser n/2 whatever the split: there
+    the 40 % split is kept.)"""
+    from indoormap.sim.indoor_route import _half_riser_footfall
+
+    n1 = int(min(max(round(0.4 * n), 2), n - 2))
+    chosen = next(c for c in (n1, n1 + 1, n1 - 1) if not _half_riser_footfall(n, c))
+    assert abs(chosen - 0.4 * n) <= 1.5
+    assert _half_riser_footfall(18, 7)  # the old split of 18 risers: a footfall at riser 9 going up
+    assert not _half_riser_footfall(18, 8)
