@@ -545,15 +545,16 @@ def _floor_svg(floor: Floor, result: SessionResult, sheet: PlanSheet | None, cfg
         note = "No plan photo for this floor; the model is drawn in local metres."
     content = []
     b = _floor_bounds(floor)
-    if b is not None:
-        content += [(b[0], b[1]), (b[2], b[3])]
+    if b is not None:  # all four corners: the photo may be turned against the local axes
+        content += [(b[0], b[1]), (b[2], b[1]), (b[2], b[3]), (b[0], b[3])]
     for tr in (result.raw_track, result.track):
         if tr is not None and len(tr.t):
             xyz = np.asarray(tr.xyz, dtype=np.float64)
             lv = _floor_levels_at(result, np.asarray(tr.t, dtype=np.float64), xyz[:, 2])
             sel = xyz[lv == floor.level, :2]
             if len(sel):
-                content += [tuple(sel.min(axis=0)), tuple(sel.max(axis=0))]
+                (x0, y0), (x1, y1) = sel.min(axis=0), sel.max(axis=0)
+                content += [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
     content += [tuple(np.asarray(c.position)[:2]) for c in caps]
     content_arr = np.asarray(content, dtype=np.float64) if content else None
     if photo is not None:
