@@ -375,6 +375,33 @@ def _tread_lines(segs, idx, a, n, gap: float):
     return sorted((tuple(ln) for ln in lines), key=lambda ln: ln[2])
 
 
+#: how far (in tread spacings, about a door's width) a wall may pause and run on, collinear
+RUN_ON_SPACINGS = 4.0
+
+
+def _runs_on(lines, j: int, block, spacing: float, w_tread: float) -> bool:
+    """Whether line ``j`` continues, collinear (its offset within max(3 px, 1.5 widths)), into a
+    line outside ``block`` that starts on ``j`` or within :data:`RUN_ON_SPACINGS` tread
+    spacings of one of its ends (a door opening beside the stair) and reaches on beyond it: then
+    it is part of a longer wall (the corridor wall at the foot of the stair), not a tread. Both
+    must be clearly thicker than the treads (``w_tread``, 1.5 times)."""
+    u0, u1, v, w = lines[j][:4]
+    if w < 1.5 * w_tread:  # as thin as the treads: a tread (a dog-leg's treads may line up)
+        return False
+    tol = max(3.0, 1.5 * w)
+    reach = RUN_ON_SPACINGS * spacing
+    length = u1 - u0
+    for i, ln in enumerate(lines):
+        if (i == j or i in block or abs(ln[2] - v) > tol or ln[1] - ln[0] < 0.25 * length
+                or ln[3] < 1.5 * w_tread):
+            continue
+        right = ln[1] > u1 + 2.0 and u0 <= ln[0] <= u1 + reach
+        left = ln[0] < u0 - 2.0 and u0 - reach <= ln[1] <= u1
+        if right or left:
+            return True
+    return False
+
+
 def _drop_hatching(segs, axes, cfg):
     """Drop runs of >= hatch_min_lines parallel overlapping lines with small regular spacing
     (stair treads); a line may be in pieces (:func:`_tread_lines`)."""
@@ -408,6 +435,10 @@ def _drop_hatching(segs, axes, cfg):
                 # hatching: similar lengths, mostly overlapping, not thicker than usual
                 if ov >= 0.6 * max(lc[1] - lc[0], lj[1] - lj[0]) and lj[3] <= 1.5 * wmed and similar(lc[3], lj[3]):
                     chain.append(j)
+            # a line that runs on, collinear, beyond the run is a wall the treads end at (the
+            # corridor wall at the foot of the stair), not a tread
+            w_tread = float(np.median([lines[c][3] for c in chain]))
+            chain = [c for c in chain if not _runs_on(lines, c, chain, spacing, w_tread)]
             if len(chain) < cfg.hatch_min_lines:
                 continue
             used.update(chain)
@@ -426,7 +457,8 @@ def _drop_hatching(segs, axes, cfg):
                 grown = False
                 for j, lj in enumerate(lines):
                     if (j not in used and j not in block and v0 < lj[2] < v1 and lj[0] >= u0 and lj[1] <= u1
-                            and lj[3] <= max((1.0 + cfg.hatch_width_tol) * wch, wch + cfg.hatch_width_slack_px)):
+                            and lj[3] <= max((1.0 + cfg.hatch_width_tol) * wch, wch + cfg.hatch_width_slack_px)
+                            and not _runs_on(lines, j, block, spacing, wch)):
                         block.add(j)
                         grown = True
             used.update(block)

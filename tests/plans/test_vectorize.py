@@ -181,3 +181,27 @@ def test_flag_exterior_bad_tolerance():
 def test_flag_exterior_empty_outline():
     with pytest.raises(InputError):
         flag_exterior([], Polygon(), 3.0)
+
+
+def test_the_wall_at_the_foot_of_a_stair_is_not_a_tread():
+    """Scene 'stair on a corridor': a 4 px corridor wall at y = 300 from x 60 to 540 with two
+    door gaps (x 306..330, a neighbour's door, and 420..450, the stair's), a stair cell x
+    330..460 above it hatched with 2 px treads every 7 px down to 6 px above the wall, and
+    partitions, so that most strokes are walls. The
+    hatching goes. The corridor wall piece at the foot of the treads (x 330..420) is spaced and
+    sized like one more tread, but it runs on, collinear, beyond the stair on both sides: it
+    stays a wall (dropping it joined the stair to the corridor on the simulated sessions)."""
+    m = np.zeros((400, 600), np.uint8)
+    cv2.rectangle(m, (60, 60), (540, 340), 1, 9)
+    for x0, x1 in ((60, 306), (330, 420), (450, 540)):
+        cv2.line(m, (x0, 300), (x1, 300), 1, 4)
+    for x in (110, 160, 210, 260, 330, 460, 500):  # partitions: most strokes are walls
+        cv2.line(m, (x, 60), (x, 300), 1, 4)
+    for y in range(245, 295, 7):
+        cv2.line(m, (336, y), (454, y), 1, 2)
+    walls = walls_from_ink(m > 0)
+    treads = Polygon([(336, 240), (454, 240), (454, 292), (336, 292)])
+    assert all(w.line.intersection(treads).length < 5 for w in walls)  # no tread is a wall
+    foot = LineString([(336, 300), (416, 300)])
+    covered = sum(w.line.buffer(3).intersection(foot).length for w in walls)
+    assert covered > 0.9 * foot.length  # the corridor wall under the stair is kept
