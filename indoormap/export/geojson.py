@@ -31,13 +31,20 @@ FRAMES = ("image_pixels", "local_enu")
 WGS84 = "EPSG:4326"
 
 
+def _map_xy(p: np.ndarray, fn) -> list:
+    """``fn`` over the (x, y) of positions (N, 2 or 3); a height (third value) is kept as it is."""
+    xy = fn(p[:, :2])
+    return (np.column_stack([xy, p[:, 2:]]) if p.shape[1] > 2 else xy).tolist()
+
+
 def _map_coords(c, fn):
     """``fn`` over a position, a list of positions, or nested lists of them (rings of a polygon
-    with holes differ in length, so the nesting is read from the first element, not by numpy)."""
+    with holes differ in length, so the nesting is read from the first element, not by numpy);
+    heights are kept."""
     if len(c) and not isinstance(c[0], (list, tuple, np.ndarray)):
-        return fn(np.asarray(c, dtype=np.float64)[None, :2])[0].tolist()
+        return _map_xy(np.asarray(c, dtype=np.float64)[None, :], fn)[0]
     if len(c) and not isinstance(c[0][0], (list, tuple, np.ndarray)):
-        return fn(np.asarray(c, dtype=np.float64)[:, :2]).tolist()
+        return _map_xy(np.asarray(c, dtype=np.float64), fn)
     return [_map_coords(x, fn) for x in c]
 
 

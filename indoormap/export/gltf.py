@@ -55,14 +55,6 @@ class GltfConfig:
     floor_lift_m: float = 0.0
 
 
-def _pygltflib():
-    try:
-        import pygltflib
-    except ImportError:  # pragma: no cover - depends on the installation
-        raise InputError("glTF output needs pygltflib (pip install pygltflib)") from None
-    return pygltflib
-
-
 def to_gltf(xyz) -> np.ndarray:
     """Local (N, 3) (x east, y north, z up) -> glTF (N, 3) (x, z, -y)."""
     p = np.asarray(xyz, dtype=np.float64)
@@ -173,7 +165,7 @@ class _Builder:
 def write_glb(path, result: SessionResult, cfg: GltfConfig = GltfConfig()) -> Path:
     """Write the session as a binary glTF 2.0 at ``path`` (see the module docstring). Returns
     the path. InputError when there is nothing to draw (no rooms, walls or clouds)."""
-    g = _pygltflib()
+    import pygltflib as g  # lazy: importing the module stays light
     m = result.model
     path = Path(path)
     b = _Builder(g)

@@ -24,15 +24,6 @@ from ..geo import check_crs
 log = logging.getLogger(__name__)
 
 
-def _pyogrio():
-    try:
-        import pyogrio
-        import pyogrio.raw
-    except ImportError:  # pragma: no cover - depends on the installation
-        raise InputError("GeoPackage output needs pyogrio (pip install pyogrio)") from None
-    return pyogrio
-
-
 def _columns(props: list[dict]) -> tuple[list[str], list[np.ndarray]]:
     names: list[str] = []
     for p in props:
@@ -58,7 +49,8 @@ def write_gpkg(path, layers: dict[str, list[dict]], crs, empty_types: dict[str, 
     GeoPackage at ``path``. An empty layer is written (without fields) when ``empty_types``
     gives its geometry type (e.g. ``{"doors": "LineString"}``: a reader finds every layer the
     contract names), else skipped. Returns the path."""
-    pyogrio = _pyogrio()
+    import pyogrio
+    import pyogrio.raw  # lazy: importing the module stays light
     crs_obj = check_crs(crs)
     auth = crs_obj.to_authority()
     crs_text = f"{auth[0]}:{auth[1]}" if auth else crs_obj.to_wkt()
@@ -82,6 +74,8 @@ def write_gpkg(path, layers: dict[str, list[dict]], crs, empty_types: dict[str, 
             geoms = [shape(f["geometry"]) for f in feats]
             types = {g.geom_type for g in geoms}
             gtype = types.pop() if len(types) == 1 else "Unknown"
+            if gtype != "Unknown" and any(g.has_z for g in geoms):
+                gtype += " Z"  # e.g. the 3-D foot tracks
             wkb = np.array(shapely.to_wkb(geoms), dtype=object)
             names, cols = _columns([dict(f.get("properties") or {}) for f in feats])
             pyogrio.raw.write(str(tmp), wkb, cols, names, layer=name, driver="GPKG", geometry_type=gtype,
@@ -99,7 +93,8 @@ def write_gpkg(path, layers: dict[str, list[dict]], crs, empty_types: dict[str, 
 def read_layers(path) -> dict[str, tuple[list, list[dict], object]]:
     """Read every layer of a GeoPackage -> {layer: (shapely geometries, property dicts,
     pyproj.CRS or None)}. InputError / FormatError naming the file."""
-    pyogrio = _pyogrio()
+    import pyogrio
+    import pyogrio.raw  # lazy: importing the module stays light
     path = Path(path)
     if not path.is_file():
         raise InputError("GeoPackage not found", path=path)

@@ -58,14 +58,6 @@ class KmlConfig:
     track_width_px: float = 3.0
 
 
-def _simplekml():
-    try:
-        import simplekml
-    except ImportError:  # pragma: no cover - depends on the installation
-        raise InputError("KMZ output needs simplekml (pip install simplekml)") from None
-    return simplekml
-
-
 def floor_altitude(result: SessionResult, level: int, cfg: KmlConfig = KmlConfig()) -> float:
     """The KML altitude of floor ``level``'s geometry (m)."""
     f = result.model.floor(level)
@@ -76,7 +68,7 @@ def floor_altitude(result: SessionResult, level: int, cfg: KmlConfig = KmlConfig
 def write_kmz(path, result: SessionResult, cfg: KmlConfig = KmlConfig()) -> Path:
     """Write the session as a KMZ at ``path`` (see the module docstring). Returns the path.
     InputError when the model has no CRS."""
-    sk = _simplekml()
+    import simplekml as sk  # lazy: importing the module stays light
     m = result.model
     path = Path(path)
     if not m.crs:

@@ -34,14 +34,6 @@ VERSION = "1.4"
 VLR_USER_ID = "indoormap"
 
 
-def _laspy():
-    try:
-        import laspy
-    except ImportError:  # pragma: no cover - depends on the installation
-        raise InputError("LAZ output needs laspy with lazrs (pip install 'laspy[lazrs]')") from None
-    return laspy
-
-
 def _rgb16(colors, n: int) -> np.ndarray:
     """(N, 3) uint16 from floats 0..1, bytes 0..255 or 16-bit values (by their maximum)."""
     if colors is None:
@@ -62,7 +54,7 @@ def write_laz(path, points, colors, crs, origin, classification=None, point_sour
     gps_time : per point (N,) or one value, optional; vlrs : extra ``laspy.VLR`` records.
     Compressed (LAZ) unless ``path`` ends in ``.las``. Returns the path. InputError for no or
     non-finite points."""
-    laspy = _laspy()
+    import laspy  # lazy: importing the module stays light
     path = Path(path)
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] < 3 or not len(p):
@@ -105,7 +97,7 @@ def write_session_laz(path, result: SessionResult) -> Path:
     """Write every capture cloud of ``result`` into one LAZ at ``path`` in
     ``result.model.crs`` (see the module docstring). Returns the path; InputError (nothing
     written) when the session has no capture with points."""
-    laspy = _laspy()
+    import laspy  # lazy: importing the module stays light
     caps = [(i + 1, c) for i, c in enumerate(result.captures) if len(c.points)]
     if not caps:
         raise InputError("no RGB-D capture points in this session: no LAZ written", path=path)

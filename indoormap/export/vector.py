@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import logging
 import math
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +44,7 @@ from shapely.geometry import LineString
 from ..errors import InputError
 from ..model.indoor import IndoorModel
 from ..model.results import SessionResult, Track
-from .geojson import _dump_atomic, write_geojson
+from .geojson import write_geojson
 from .gpkg import write_gpkg
 
 log = logging.getLogger(__name__)
@@ -180,28 +179,6 @@ def layers(result: SessionResult) -> dict[str, list[dict]]:
     return out
 
 
-def _is_3d(geom: dict | None) -> bool:
-    if not geom or geom["type"] not in ("LineString", "Point") or not geom["coordinates"]:
-        return False
-    c = geom["coordinates"]
-    return len(c[0] if geom["type"] == "LineString" else c) > 2
-
-
-def _restore_z(doc_geom: dict, src_geom: dict) -> None:
-    """Put the third coordinate of ``src_geom`` back on the lon/lat positions of ``doc_geom``
-    (same structure; only LineStrings and Points carry z here)."""
-    if src_geom is None or doc_geom is None:
-        return
-    if src_geom["type"] == "LineString":
-        c = src_geom["coordinates"]
-        if c and len(c[0]) > 2:
-            doc_geom["coordinates"] = [list(d[:2]) + [float(s[2])] for d, s in zip(doc_geom["coordinates"], c)]
-    elif src_geom["type"] == "Point":
-        c = src_geom["coordinates"]
-        if len(c) > 2:
-            doc_geom["coordinates"] = list(doc_geom["coordinates"][:2]) + [float(c[2])]
-
-
 def write_model_geojson(path, result: SessionResult, name: str | None = "indoormap") -> dict:
     """Write every layer of :func:`layers` into one RFC 7946 FeatureCollection at ``path``
     (WGS 84 lon/lat, 9 decimals; each feature's properties get ``layer``). Returns the
@@ -214,12 +191,7 @@ def write_model_geojson(path, result: SessionResult, name: str | None = "indoorm
                           "properties": {"layer": lname, **f["properties"]}})
     if not result.model.crs:
         raise InputError("the model has no CRS: cannot write RFC 7946 GeoJSON", path=path)
-    doc = write_geojson(path, feats, result.model.crs, name=name)
-    # write_geojson maps (x, y) only; put the heights of the 3-D tracks back and rewrite
-    if any(_is_3d(f["geometry"]) for f in feats):
-        for d, s in zip(doc["features"], feats):
-            _restore_z(d["geometry"], s["geometry"])
-        _dump_atomic(Path(path), doc)
+    doc = write_geojson(path, feats, result.model.crs, name=name)  # heights kept
     log.info("geojson: %d features in %d layers -> %s", len(feats), sum(1 for v in lay.values() if v), path)
     return doc
 
@@ -229,9 +201,6 @@ def write_model_gpkg(path, result: SessionResult) -> Path:
     in ``result.model.crs``; empty layers are written empty with their geometry type
     (:data:`GEOMETRY_TYPES`). Returns the path."""
     lay = layers(result)
-    with warnings.catch_warnings():
-        # GDAL notes that the 3-D tracks sit in a layer declared "LineString" (it sets the Z hint)
-        warnings.filterwarnings("ignore", message=".*declared with non-Z geometry type.*", category=RuntimeWarning)
-        out = write_gpkg(path, lay, result.model.crs, empty_types=GEOMETRY_TYPES)
+    out = write_gpkg(path, lay, result.model.crs, empty_types=GEOMETRY_TYPES)
     log.info("gpkg: %s", ", ".join(f"{k} {len(v)}" for k, v in lay.items()))
     return out
