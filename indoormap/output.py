@@ -110,7 +110,8 @@ def write_summary(folder: str | Path, body: dict[str, Any], config: dict[str, An
     doc["config"] = config
     doc["inputs"] = [{"path": str(p), "sha256": file_sha256(p)} for p in inputs]
     path = Path(folder) / "summary.json"
-    path.write_text(json.dumps(jsonable(doc), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(jsonable(doc), indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return path
 
 

@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from .main import app, configure_logging, load_cfg, state
+from .main import app, configure_logging, echo_warnings, load_cfg, state
 
 
 @app.command("cloud")
@@ -92,8 +92,7 @@ def cloud_command(
                    f"{body['closing_angle_deg']:.2f} deg chained, "
                    f"{body['closing_distance_after_m'] * 100:.1f} cm / "
                    f"{body['closing_angle_after_deg']:.2f} deg after the pose graph")
-    for w in body.get("warnings", []):
-        typer.echo(f"warning: {w}", err=True)
+    echo_warnings(body.get("warnings"))
     typer.echo(f"wrote {out}/ (trajectory.tum, pairs.csv, cloud.ply, registration.png, summary.json"
                + (", mesh.ply" if c.fuse.tsdf else "") + ")")
 

@@ -10,7 +10,7 @@ from typing import Optional
 
 import typer
 
-from .main import app, configure_logging, load_cfg, state
+from .main import app, configure_logging, echo_warnings, load_cfg, state
 
 
 class Fmt(str, Enum):
@@ -99,7 +99,6 @@ def imu_command(
     typer.echo(
         f"{body['steps']} steps, {body['distance_m']:.1f} m in {body['duration_s']:.1f} s, "
         f"{body['stair_flights']} stair flights, {body['floors']} floor(s); {closing}")
-    for w in body.get("warnings", []):
-        typer.echo(f"warning: {w}", err=True)
+    echo_warnings(body.get("warnings"))
     typer.echo(f"wrote {out}/ (trajectory.tum, steps.csv, zupt.csv, summary.json"
                + (", track.png" if imu.plot else "") + ")")

@@ -84,6 +84,12 @@ def config_dump() -> None:
     typer.echo(dump_toml(load_config(state.config_path)), nl=False)
 
 
+def echo_warnings(lines) -> None:
+    """Each warning of a command's summary on stderr, one line each."""
+    for w in lines or []:
+        typer.echo(f"warning: {w}", err=True)
+
+
 def load_cfg():
     """The configuration for a command: defaults overridden by ``--config``."""
     from ..config import load_config

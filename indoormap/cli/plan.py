@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from .main import app, configure_logging, load_cfg, state
+from .main import app, configure_logging, echo_warnings, load_cfg, state
 
 
 @app.command("plan")
@@ -80,7 +80,6 @@ def plan_command(
     if body.get("georeferenced"):
         typer.echo(f"georeferenced in {model.georef.crs}: RMSE {body['georef_rmse_m']:.3f} m "
                    f"({body['georef_kind']}, {body['georef_method']})")
-    for w in body.get("warnings", []):
-        typer.echo(f"warning: {w}", err=True)
+    echo_warnings(body.get("warnings"))
     typer.echo(f"wrote {out}/ (plan_pixels.geojson, overlay.png, summary.json"
                + (", model.geojson, model.gpkg" if body.get("georeferenced") else "") + ")")

@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from .main import app, configure_logging, load_cfg, state
+from .main import app, configure_logging, echo_warnings, load_cfg, state
 
 #: the session ``indoormap demo`` runs on by default (in a source checkout)
 SAMPLE_SESSION = Path(__file__).resolve().parents[2] / "samples" / "session"
@@ -32,8 +32,7 @@ def _run(session_dir: Path, out: Path, overwrite: bool, rerun: bool, title: str)
         ok = sum(1 for c in caps if not c["flagged"])
         line += f"; {ok} of {len(caps)} captures fitted to the model"
     typer.echo(line + f"; {s['total_seconds']:.1f} s" + (f" ({len(cached)} stages reused)" if cached else ""))
-    for w in s.get("warnings", []):
-        typer.echo(f"warning: {w}", err=True)
+    echo_warnings(s.get("warnings"))
     for f in rep.failures:
         typer.echo(f"failed: {f['step']}: {f['error']}", err=True)
     typer.echo(f"wrote {out}/ ({', '.join(s.get('outputs', []))}, summary.json; stage folders "

@@ -11,7 +11,7 @@ import typer
 # defined before importing main: main imports the simulate_* modules, which import this name
 simulate_app = typer.Typer(help="Write synthetic data with ground truth.", no_args_is_help=True)
 
-from .main import app  # noqa: E402
+from .main import app, echo_warnings  # noqa: E402
 
 app.add_typer(simulate_app, name="simulate")
 
@@ -67,7 +67,6 @@ def walk_command(
         f"{body['steps']} steps, {body['distance_m']:.1f} m in {body['duration_s']:.1f} s, "
         f"{body['stair_flights']} stair flights, {body['floors']} floor(s); {body['samples']} samples "
         f"at {body['rate_hz']:g} Hz ({body['sensor']})")
-    for w in body.get("warnings", []):
-        typer.echo(f"warning: {w}", err=True)
+    echo_warnings(body.get("warnings"))
     typer.echo(f"wrote {out}/ (imu.csv, truth/trajectory.tum, truth/steps.csv, truth/walk.json, "
                "summary.json)")

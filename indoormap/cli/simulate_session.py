@@ -9,8 +9,7 @@ from pathlib import Path
 
 import typer
 
-from . import main as _main  # noqa: F401  (first: importing this module alone must not hit the
-#                                cli.main <-> cli.simulate import cycle)
+from .main import echo_warnings
 from .simulate import simulate_app
 
 
@@ -53,7 +52,6 @@ def session_command(
                f"{body['room_rounds']} room rounds in {body['duration_s']:.1f} s; "
                f"{body['building_size_m'][0]:.1f} x {body['building_size_m'][1]:.1f} m building, 2 floors; "
                f"{len(caps)} RGB-D capture(s); in {body['generation_s']:.1f} s")
-    for w in body.get("warnings", []):
-        typer.echo(f"warning: {w}", err=True)
+    echo_warnings(body.get("warnings"))
     typer.echo(f"wrote {out}/ (session.toml, plan_0.jpg, plan_1.jpg, footprint.geojson, imu.csv"
                f"{', rgbd/' if caps else ''}, truth/, summary.json)")

@@ -36,8 +36,6 @@ import hashlib
 import json
 import logging
 import math
-import os
-import tempfile
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -335,11 +333,12 @@ def _place_capture(name: str, folder: Path, spec, model, steps: MatchedSteps | N
     the_rig = make_rig(spec.camera)
     al = cfg.fusion.align
     thin = dataclasses.replace(cfg.cloud.fuse, stride=max(int(al.drift_stride), 1))
-    fpts = [frame_points(*seq.load(i), the_rig, thin)[0] for i in frames]
+    loaded = [seq.load(i) for i in frames]  # read once: for the fit, then for the fused cloud
+    fpts = [frame_points(rgb, depth, the_rig, thin)[0] for rgb, depth in loaded]
     res = align_capture(P, model, level, steps.xyz[k, :2], heading, spec.camera_height_m, axis, al,
                         frame_points=fpts, chain=poses)
     poses_w = res.poses if res.poses is not None else np.einsum("ij,njk->nik", res.T, poses)
-    cloud, _used = fuse(((*seq.load(i), W) for i, W in zip(frames, poses_w)), the_rig, cfg.cloud.fuse)
+    cloud, _used = fuse(((rgb, depth, W) for (rgb, depth), W in zip(loaded, poses_w)), the_rig, cfg.cloud.fuse)
     Pw = np.asarray(cloud.points, dtype=np.float64)
     C = np.asarray(cloud.colors, dtype=np.float32)
     registration.update(room=res.room, level=level, footfall=k, **res.figures)
@@ -442,7 +441,8 @@ def run(session: Session, cfg: Config, out: str | Path, overwrite: bool = False,
             (out / f).unlink()
 
     plans = [p for p in (_plan_stage(r, session, cfg, spec) for spec in session.plans) if p is not None]
-    start_level = min(p.floor for p in session.plans) if not any(p.floor == 0 for p in session.plans) else 0
+    levels = [p.floor for p in session.plans]
+    start_level = 0 if 0 in levels else min(levels)  # the start plan: floor 0, else the lowest
     built = r.step("model", lambda: build_model(plans, session.crs, session.floor_height_m, start_level,
                                                  session.height_m)) if plans else None
     model = None
@@ -499,14 +499,7 @@ def run(session: Session, cfg: Config, out: str | Path, overwrite: bool = False,
     body["total_seconds"] = round(time.perf_counter() - t_start, 2)
     from ..output import write_summary
 
-    tmp = Path(tempfile.mkdtemp(prefix=".summary-", dir=out))
-    try:
-        write_summary(tmp, body, to_dict(cfg), session.input_files())
-        os.replace(tmp / SUMMARY, out / SUMMARY)
-    finally:
-        import shutil
-
-        shutil.rmtree(tmp, ignore_errors=True)
+    write_summary(out, body, to_dict(cfg), session.input_files())
     return RunReport(out, r.stages, r.failures, body, result)
 
 

@@ -128,6 +128,23 @@ class _Reader:
         self.known(v, allowed, f"[{key}]")
         return v
 
+    def tables(self, doc: dict, key: str, allowed: set[str]):
+        """The ``[[key]]`` array of tables (a single ``[key]`` table too): ``(where, table)``
+        pairs, each checked for unknown keys."""
+        raw = doc.get(key, [])
+        if isinstance(raw, dict):
+            raw = [raw]
+        if not isinstance(raw, list):
+            raise self.fail(f"[[{key}]]", "must be an array of tables")
+        out = []
+        for k, t in enumerate(raw, 1):
+            where = f"[[{key}]] #{k}"
+            if not isinstance(t, dict):
+                raise self.fail(where, "must be a table")
+            self.known(t, allowed, where)
+            out.append((where, t))
+        return out
+
     def known(self, d: dict, allowed: set[str], where: str) -> None:
         for k in d:
             if k not in allowed:
@@ -215,17 +232,11 @@ def read_session(folder: str | Path) -> Session:
             raise r.fail(f"[imu].{k}", f"must be a string, got {v!r}")
         opts[key] = float(v) if kind is float else v
 
-    plans_raw = doc.get("plan", [])
-    if isinstance(plans_raw, dict):
-        plans_raw = [plans_raw]
-    if not isinstance(plans_raw, list) or not plans_raw:
+    plan_tables = r.tables(doc, "plan", _PLAN)
+    if not plan_tables:
         raise r.fail("[[plan]]", "at least one plan is needed ([[plan]] file = \"plan.jpg\", floor = 0)")
     plans = []
-    for k, p in enumerate(plans_raw, 1):
-        where = f"[[plan]] #{k}"
-        if not isinstance(p, dict):
-            raise r.fail(where, "must be a table")
-        r.known(p, _PLAN, where)
+    for where, p in plan_tables:
         fl = p.get("floor", 0)
         if isinstance(fl, bool) or not isinstance(fl, int) or not -20 <= fl <= 200:
             raise r.fail(f"{where}.floor", f"must be an integer floor level, got {fl!r}")
@@ -241,17 +252,8 @@ def read_session(folder: str | Path) -> Session:
         raise r.fail("[building].footprint", "is missing: the plans need a footprint or control points "
                      "to be georeferenced")
 
-    rg_raw = doc.get("rgbd", [])
-    if isinstance(rg_raw, dict):
-        rg_raw = [rg_raw]
-    if not isinstance(rg_raw, list):
-        raise r.fail("[[rgbd]]", "must be an array of tables")
     rgbd = []
-    for k, c in enumerate(rg_raw, 1):
-        where = f"[[rgbd]] #{k}"
-        if not isinstance(c, dict):
-            raise r.fail(where, "must be a table")
-        r.known(c, _RGBD, where)
+    for where, c in r.tables(doc, "rgbd", _RGBD):
         fold = r.file(c, "folder", where, required=True, folder=True)
         cam = r.text(c, "camera", where) or "kinect-v1"
         if cam not in CAMERA_PRESETS:
